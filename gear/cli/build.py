@@ -1,0 +1,2 @@
+"""`gear-twin build` (commands register on gear.cli._app.app)."""
+from gear.cli._app import app  # noqa: F401

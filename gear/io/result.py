@@ -1,0 +1,157 @@
+"""ArticulationResult: what reconstruction writes and eval / export read.
+
+On disk (RESULT_DIR):
+    result.json                       this dataclass (see ``to_json``)
+    parts/{state}/static.ply          part 0 mesh in that state (world frame), vertex colours
+    parts/{state}/dynamic_{i}.ply     movable part i (i = 1..K) in that state
+    surfels.npz                       optional: canonical surfels + part labels
+    renders/                          optional: part segmentation renders (png)
+``state`` is the dataset name ('start' / 'end'). Joint values follow twin.model.Joint: revolute in
+radians about (origin, axis), prismatic in scene units along axis, one value per state; the
+canonical state has value 0 unless stated otherwise.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+RESULT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class JointResult:
+    """One movable part's estimated joint."""
+
+    part: int
+    """Index of the movable part (1..K); part 0 is static."""
+    type: str
+    """'revolute' or 'prismatic'."""
+    axis: tuple[float, float, float]
+    """Unit axis direction, world frame."""
+    origin: tuple[float, float, float]
+    """Pivot: point on the axis closest to the part's centre (revolute); part centre (prismatic)."""
+    state_values: dict[str, float]
+    """Joint value per dataset state ('start', 'end'): radians or scene units."""
+    transform: tuple[tuple[float, ...], ...]
+    """4x4 world rigid motion of the part from the canonical state to the other state."""
+
+
+@dataclass(frozen=True)
+class PartResult:
+    """One part of the segmentation."""
+
+    index: int
+    """0 = static, 1..K movable."""
+    name: str
+    """'static' or 'dynamic_{i}'."""
+    num_surfels: int = 0
+    """Canonical surfels assigned to this part (hard argmax)."""
+    meshes: dict[str, str] = field(default_factory=dict)
+    """State name -> mesh path relative to the result folder (may be empty if meshing failed)."""
+
+
+@dataclass(frozen=True)
+class ArticulationResult:
+    """Parts and joints estimated from a two-state capture (no ground truth in here)."""
+
+    canonical_state: str
+    """Dataset name of the canonical state (the one with more visible dynamic geometry)."""
+    parts: tuple[PartResult, ...]
+    """K + 1 parts, index order."""
+    joints: tuple[JointResult, ...]
+    """K joints, one per movable part."""
+    num_parts_given: int | None = None
+    """K passed by the user, or None when estimated."""
+    evidence: dict = field(default_factory=dict)
+    """How K / joint types were decided (cluster sizes, residuals, angles...)."""
+    region_source: str = "none"
+    """Which region proposals the E-step used: 'scene', 'sam', 'builtin' or 'none'."""
+    degraded: tuple[str, ...] = ()
+    """Human-readable notes for every stage that degraded (never silent)."""
+    timings: dict[str, float] = field(default_factory=dict)
+    """Stage name -> seconds."""
+    settings: dict = field(default_factory=dict)
+    """The effective settings, so the run can be repeated."""
+    selection: dict = field(default_factory=dict)
+    """Model selection record (held-out render loss per checkpoint, chosen iterate)."""
+    source: str = ""
+    """The capture folder this came from."""
+    version: int = RESULT_VERSION
+
+    @property
+    def num_movable(self) -> int:
+        return len(self.joints)
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @staticmethod
+    def from_json(d: dict) -> "ArticulationResult":
+        parts = tuple(PartResult(**p) for p in d["parts"])
+        joints = tuple(
+            JointResult(
+                part=int(j["part"]), type=j["type"], axis=tuple(map(float, j["axis"])),
+                origin=tuple(map(float, j["origin"])),
+                state_values={k: float(v) for k, v in j["state_values"].items()},
+                transform=tuple(tuple(map(float, r)) for r in j["transform"]),
+            )
+            for j in d["joints"]
+        )
+        rest = {k: d[k] for k in ("num_parts_given", "evidence", "region_source", "timings", "settings",
+                                   "selection", "source", "version") if k in d}
+        rest["degraded"] = tuple(d.get("degraded", ()))
+        return ArticulationResult(canonical_state=d["canonical_state"], parts=parts, joints=joints, **rest)
+
+
+def save_result(result: ArticulationResult, out_dir: str, meshes: dict[tuple[int, str], "object"] | None = None) -> str:
+    """Write result.json (and, optionally, trimesh meshes keyed by (part, state)) into ``out_dir``.
+    Returns the path of result.json."""
+    os.makedirs(out_dir, exist_ok=True)
+    for (k, state), mesh in (meshes or {}).items():
+        rel = result.parts[k].meshes.get(state) or mesh_relpath(k, state)
+        path = os.path.join(out_dir, rel)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        mesh.export(path)
+    path = os.path.join(out_dir, "result.json")
+    with open(path, "w") as f:
+        json.dump(_jsonable(result.to_json()), f, indent=2)
+    return path
+
+
+def load_result(result_dir: str) -> ArticulationResult:
+    """Read RESULT_DIR/result.json (mesh paths stay relative; see ``part_mesh_path``)."""
+    path = os.path.join(result_dir, "result.json")
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no result.json in {result_dir!r}: run `gear-twin reconstruct` first")
+    with open(path) as f:
+        try:
+            d = json.load(f)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path}: corrupt json ({e})") from e
+    return ArticulationResult.from_json(d)
+
+
+def mesh_relpath(part: int, state: str) -> str:
+    """Conventional relative path of a part mesh: parts/{state}/static.ply or dynamic_{i}.ply."""
+    return os.path.join("parts", state, "static.ply" if part == 0 else f"dynamic_{part}.ply")
+
+
+def part_mesh_path(result_dir: str, result: ArticulationResult, part: int, state: str) -> str | None:
+    """Absolute path of a part mesh, or None when the result has none for that state."""
+    rel = result.parts[part].meshes.get(state)
+    return os.path.join(result_dir, rel) if rel else None
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    return x

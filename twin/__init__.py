@@ -1,0 +1,1 @@
+"""twin: sim-ready assets (URDF, MJCF) from one articulated model."""
