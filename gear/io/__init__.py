@@ -1,4 +1,8 @@
 """Loading and saving captures and results (a leaf package: imports nothing from gear's stages)."""
+from gear.io.gt import GroundTruth, GTJoint, load_gt, save_gt
+from gear.io.save import save_scene
 from gear.io.types import STATE_NAMES, Camera, Scene, StateData, Views, opencv_to_opengl, opengl_to_opencv
+from gear.io.validate import SceneError
 
-__all__ = ["STATE_NAMES", "Camera", "Scene", "StateData", "Views", "opencv_to_opengl", "opengl_to_opencv"]
+__all__ = ["STATE_NAMES", "Camera", "Scene", "StateData", "Views", "opencv_to_opengl", "opengl_to_opencv",
+           "save_scene", "SceneError", "GroundTruth", "GTJoint", "load_gt", "save_gt"]
