@@ -127,6 +127,8 @@ class Scene:
     """(start, end), in dataset order. The canonical state is chosen later by coarse init."""
     format: str = "artgs"
     """'artgs' (GEAR/ArtGS transforms json) or 'paris'."""
+    notes: tuple[str, ...] = ()
+    """Degradations noticed while loading (missing test split, no depth, ...): never silent."""
 
     def state(self, s: int) -> StateData:
         return self.states[s]

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gear.errors import InputError
+
 DEFAULT_MAX_PIXELS = 8192 * 8192
 """Largest image (width * height) ``load_scene`` accepts by default."""
 
@@ -19,7 +21,7 @@ RIGID_TOL = 1e-4
 """Tolerance on |R^T R - I|, |det R - 1| and the last row of a camera matrix (unitless)."""
 
 
-class SceneError(ValueError):
+class SceneError(InputError):
     """A capture folder that cannot be loaded; the message lists every problem found."""
 
     def __init__(self, root: str, problems: list[str]):
