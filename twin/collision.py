@@ -1,0 +1,186 @@
+"""Collision geometry per part: CoACD approximate convex decomposition (in a subprocess with a time
+limit) or the plain convex hull, with hull-count and hull-vertex caps suitable for MuJoCo and PyBullet.
+
+Every degradation (CoACD timed out / failed / missing, hull simplified) is logged and returned as a
+note so the exporter can record it in ``AssetPaths.report['degraded']``.
+
+Run as ``python -m twin.collision IN.npz OUT.npz PARAMS.json`` this module is its own CoACD worker.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from twin.meshes import clean_mesh
+
+if TYPE_CHECKING:
+    import trimesh
+
+    from twin.export import ExportSettings
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class CollisionResult:
+    """Hulls of one part and how they were made."""
+
+    hulls: tuple = field(repr=False)
+    """Convex ``trimesh.Trimesh`` pieces in the same frame as the input mesh."""
+    method: str
+    """'coacd', 'convex_hull' or 'none'."""
+    seconds: float
+    """Wall time spent."""
+    notes: tuple[str, ...] = ()
+    """Degradations (fallbacks, caps applied), human-readable."""
+
+
+def part_collision(mesh: "trimesh.Trimesh", settings: "ExportSettings", name: str = "part") -> CollisionResult:
+    """Collision hulls for one part mesh following ``settings.collision``."""
+    t0 = time.perf_counter()
+    if settings.collision == "none":
+        return CollisionResult((), "none", 0.0)
+    m = clean_mesh(mesh)
+    notes: list[str] = []
+    method = settings.collision
+    hulls: list = []
+    if settings.collision == "coacd":
+        hulls, note = run_coacd_limited(m, settings)
+        if note:
+            notes.append(f"{name}: {note}; fell back to the convex hull")
+            log.warning(notes[-1])
+            method = "convex_hull"
+    if not hulls:
+        hulls = [convex_hull(m)]
+    capped = []
+    for h in hulls[: settings.max_convex_hull if settings.max_convex_hull > 0 else None]:
+        c = cap_hull_vertices(h, settings.max_ch_vertex)
+        if len(c.vertices) < len(h.vertices) and len(h.vertices) > settings.max_ch_vertex:
+            notes.append(f"{name}: hull simplified {len(h.vertices)} -> {len(c.vertices)} vertices")
+        capped.append(c)
+    if settings.max_convex_hull > 0 and len(hulls) > settings.max_convex_hull:
+        notes.append(f"{name}: kept the {settings.max_convex_hull} largest of {len(hulls)} hulls")
+    return CollisionResult(tuple(capped), method, time.perf_counter() - t0, tuple(notes))
+
+
+def convex_hull(mesh: "trimesh.Trimesh") -> "trimesh.Trimesh":
+    """Convex hull of the mesh vertices (qhull), outward facing."""
+    import trimesh
+
+    h = trimesh.convex.convex_hull(np.asarray(mesh.vertices))
+    h.fix_normals()
+    return h
+
+
+def cap_hull_vertices(hull: "trimesh.Trimesh", max_vertices: int) -> "trimesh.Trimesh":
+    """The hull re-made from at most ``max_vertices`` of its vertices (decimate, then re-hull)."""
+    if max_vertices <= 0 or len(hull.vertices) <= max_vertices:
+        return hull
+    import fast_simplification
+    import trimesh
+
+    target = max(4, 2 * max_vertices - 4)  # a closed triangulated hull has F = 2V - 4
+    for _ in range(6):
+        V, F = fast_simplification.simplify(np.asarray(hull.vertices), np.asarray(hull.faces), target_count=target)
+        h = trimesh.convex.convex_hull(V)
+        if len(h.vertices) <= max_vertices:
+            h.fix_normals()
+            return h
+        target = max(4, int(target * 0.7))
+    # last resort: farthest-point subset of the hull vertices
+    pts = _farthest_points(np.asarray(hull.vertices), max_vertices)
+    h = trimesh.convex.convex_hull(pts)
+    h.fix_normals()
+    return h
+
+
+def _farthest_points(p: np.ndarray, k: int) -> np.ndarray:
+    """[k, 3] greedy farthest-point subset of p [N, 3] (deterministic: starts at the lowest index)."""
+    idx = [0]
+    d = np.linalg.norm(p - p[0], axis=1)
+    for _ in range(1, k):
+        i = int(np.argmax(d))
+        idx.append(i)
+        d = np.minimum(d, np.linalg.norm(p - p[i], axis=1))
+    return p[idx]
+
+
+def coacd_params(settings: "ExportSettings") -> dict:
+    """The CoACD keyword arguments taken from the export settings."""
+    return {
+        "threshold": float(settings.coacd_threshold),
+        "max_convex_hull": int(settings.max_convex_hull),
+        "max_ch_vertex": int(settings.max_ch_vertex),
+        "preprocess_resolution": int(settings.coacd_preprocess_resolution),
+        "resolution": int(settings.coacd_resolution),
+        "mcts_iterations": int(settings.coacd_mcts_iterations),
+        "mcts_nodes": int(settings.coacd_mcts_nodes),
+        "mcts_max_depth": int(settings.coacd_mcts_max_depth),
+        "seed": int(settings.seed),
+    }
+
+
+def run_coacd_limited(mesh: "trimesh.Trimesh", settings: "ExportSettings") -> tuple[list, str | None]:
+    """CoACD in a child process killed after ``settings.coacd_time_limit_s``.
+
+    Returns (hulls, None) on success, or ([], reason) when it timed out / failed / is not installed."""
+    import trimesh
+
+    with tempfile.TemporaryDirectory(prefix="coacd_") as tmp:
+        src, dst, prm = (os.path.join(tmp, n) for n in ("in.npz", "out.npz", "params.json"))
+        np.savez(src, vertices=np.asarray(mesh.vertices, np.float64), faces=np.asarray(mesh.faces, np.int64))
+        with open(prm, "w") as f:
+            json.dump(coacd_params(settings), f)
+        cmd = [sys.executable, "-m", "twin.collision", src, dst, prm]
+        env = dict(os.environ, OMP_NUM_THREADS=str(max(1, settings.coacd_threads)))
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=settings.coacd_time_limit_s, env=env,
+                                  cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+        except subprocess.TimeoutExpired:
+            return [], f"CoACD exceeded its time limit of {settings.coacd_time_limit_s:g} s"
+        if proc.returncode != 0 or not os.path.isfile(dst):
+            tail = (proc.stderr or proc.stdout or "").strip().splitlines()[-1:] or ["no output"]
+            return [], f"CoACD failed (exit {proc.returncode}: {tail[0][:200]})"
+        data = np.load(dst)
+        hulls = []
+        for i in range(int(data["count"])):
+            h = trimesh.Trimesh(data[f"v{i}"], data[f"f{i}"], process=True)
+            if len(h.faces) >= 4 and h.volume > 0:
+                h.fix_normals()
+                hulls.append(h)
+        if not hulls:
+            return [], "CoACD returned no usable hull"
+        hulls.sort(key=lambda h: -h.volume)
+        return hulls, None
+
+
+def _worker(src: str, dst: str, prm: str) -> int:
+    """Child process: read the mesh, run CoACD, write the hulls."""
+    try:
+        import coacd
+    except ImportError:
+        print("coacd is not installed: pip install coacd", file=sys.stderr)
+        return 3
+    coacd.set_log_level("error")
+    data = np.load(src)
+    with open(prm) as f:
+        params = json.load(f)
+    parts = coacd.run_coacd(coacd.Mesh(data["vertices"], data["faces"]), **params)
+    out = {"count": np.array(len(parts))}
+    for i, (v, f) in enumerate(parts):
+        out[f"v{i}"], out[f"f{i}"] = np.asarray(v, np.float64), np.asarray(f, np.int64)
+    np.savez(dst, **out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_worker(*sys.argv[1:4]))

@@ -1,0 +1,110 @@
+"""Mass properties of a part: mass from volume × density (or a share of a given total mass), centre
+of mass and inertia tensor, made physically valid for MuJoCo and PyBullet.
+
+Volume comes from the visual mesh when it is watertight and consistently wound; otherwise (typical
+for reconstructed TSDF meshes) from the collision hulls, treated as one body whose inertia is the
+sum of the hulls' (parallel-axis theorem), or from the convex hull when there are no hulls. Which
+source was used is returned so it can be reported.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Inertial:
+    """Mass properties in the frame the meshes were given in."""
+
+    mass: float
+    """Mass (kg with metre scene units)."""
+    com: np.ndarray
+    """[3] centre of mass."""
+    inertia: np.ndarray
+    """[3, 3] inertia tensor about the centre of mass, axes of the input frame."""
+    volume: float
+    """Volume the mass was derived from."""
+    source: str
+    """'mesh', 'hulls' or 'convex_hull'."""
+
+    def about(self, point: np.ndarray) -> np.ndarray:
+        """[3, 3] inertia tensor about ``point`` (parallel-axis theorem)."""
+        return shift_inertia(self.inertia, self.mass, np.asarray(point, np.float64) - self.com)
+
+
+def shift_inertia(I_com: np.ndarray, mass: float, d: np.ndarray) -> np.ndarray:
+    """[3, 3] inertia about a point displaced by ``d`` [3] from the centre of mass."""
+    d = np.asarray(d, np.float64)
+    return I_com + mass * (float(d @ d) * np.eye(3) - np.outer(d, d))
+
+
+def volume_source(mesh, hulls) -> tuple[str, list]:
+    """Which solids define the volume: ('mesh', [mesh]) when watertight with positive volume, else
+    ('hulls', hulls) or ('convex_hull', [hull of mesh])."""
+    if mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0:
+        return "mesh", [mesh]
+    if hulls:
+        return "hulls", list(hulls)
+    return "convex_hull", [mesh.convex_hull]
+
+
+def unit_density_properties(solids: list) -> tuple[float, np.ndarray, np.ndarray]:
+    """(volume, com [3], inertia about com [3, 3]) of the union of ``solids`` at density 1, summing
+    pieces (overlaps count twice — CoACD hulls barely overlap)."""
+    vols, coms, Is = [], [], []
+    for s in solids:
+        v = float(s.volume)
+        if not np.isfinite(v) or v <= 0:
+            continue
+        vols.append(v)
+        coms.append(np.asarray(s.center_mass, np.float64))
+        Is.append(np.asarray(s.moment_inertia, np.float64))  # about its own com, density 1
+    if not vols:
+        raise ValueError("no solid with positive volume")
+    vol = float(np.sum(vols))
+    com = np.sum([v * c for v, c in zip(vols, coms)], axis=0) / vol
+    I = np.zeros((3, 3))
+    for v, c, Ii in zip(vols, coms, Is):
+        I += shift_inertia(Ii, v, com - c)  # moment_inertia is already mass-weighted (density 1)
+    return vol, com, I
+
+
+def part_inertial(mesh, hulls, density: float, mass: float | None = None, rel_min: float = 1e-3) -> Inertial:
+    """Mass properties of one part. ``mass`` given: use it (density ignored); otherwise volume × density."""
+    source, solids = volume_source(mesh, hulls)
+    vol, com, I1 = unit_density_properties(solids)
+    m = float(mass) if mass is not None else float(density) * vol
+    if not np.isfinite(m) or m <= 0:
+        raise ValueError(f"non-positive mass {m} (density {density}, volume {vol})")
+    I = I1 * (m / vol)
+    return Inertial(m, com, make_physical(I, rel_min), vol, source)
+
+
+def make_physical(I: np.ndarray, rel_min: float = 1e-3) -> np.ndarray:
+    """[3, 3] symmetric, positive definite and satisfying the triangle inequality (A + B >= C for the
+    principal moments, with a relative margin). Eigenvalues below ``rel_min`` × the largest are raised."""
+    I = 0.5 * (I + I.T)
+    w, R = np.linalg.eigh(I)  # ascending
+    top = max(float(w.max()), 1e-30)
+    w = np.maximum(w, rel_min * top)
+    # principal moments sorted a <= b <= c: need a + b >= c; raise a and b equally if not
+    a, b, c = w
+    margin = 1.0 + 1e-6
+    if a + b < c * margin:
+        extra = 0.5 * (c * margin - a - b)
+        a, b = a + extra, b + extra
+    w = np.array([a, b, c])
+    out = R @ np.diag(w) @ R.T
+    return 0.5 * (out + out.T)
+
+
+def is_physical(I: np.ndarray, tol: float = 1e-9) -> bool:
+    """True when I is symmetric positive definite and its principal moments obey A + B >= C."""
+    if not np.allclose(I, I.T, atol=tol * max(1.0, float(np.abs(I).max()))):
+        return False
+    w = np.linalg.eigvalsh(I)
+    return bool(w.min() > 0 and w[0] + w[1] >= w[2] * (1 - tol))

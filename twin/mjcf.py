@@ -1,0 +1,144 @@
+"""MJCF writer (lxml) for an ``AssetLayout`` built by ``twin.export``, plus the menagerie-style
+``scene.xml`` (floor + light, the asset included).
+
+Defaults: class ``{asset}`` holds class ``visual`` (mesh geoms, group 2, contype/conaffinity 0, no
+mass) and class ``collision`` (group 3). Bodies nest like the kinematic tree, body frame at the joint
+pivot, joints with explicit damping / frictionloss / armature. Keyframes are named after the states
+(``start``, ``end``) with the observed joint values. Explicit inertials (``inertiafromgeom=false``).
+Unless ``self_collision``, non-adjacent body pairs get a ``<contact><exclude>`` (MuJoCo already skips
+parent-child pairs).
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from lxml import etree
+
+if TYPE_CHECKING:
+    from twin.export import AssetLayout, JointAsset, PartAsset
+
+
+def _v(x) -> str:
+    return " ".join(f"{float(a):.9g}" for a in np.asarray(x).reshape(-1))
+
+
+def _defaults(root: etree._Element, cls: str) -> None:
+    d = etree.SubElement(etree.SubElement(root, "default"), "default", {"class": cls})
+    vis = etree.SubElement(d, "default", {"class": "visual"})
+    etree.SubElement(vis, "geom", type="mesh", group="2", contype="0", conaffinity="0", density="0")
+    col = etree.SubElement(d, "default", {"class": "collision"})
+    etree.SubElement(col, "geom", type="mesh", group="3", condim="3", solimp="0.95 0.99 0.001")
+
+
+def _assets(root: etree._Element, layout: "AssetLayout") -> None:
+    from twin.export import geom_names
+
+    a = etree.SubElement(root, "asset")
+    for pa in layout.parts:
+        names = geom_names(pa)
+        for k, piece in enumerate(pa.visuals):
+            g = names[k]
+            mat = {"name": f"{g}_material", "rgba": _v(piece.rgba), "specular": "0.2", "shininess": "0.2"}
+            if piece.texture_file:
+                etree.SubElement(a, "texture", name=f"{g}_texture", type="2d", file=piece.texture_file)
+                mat["texture"] = f"{g}_texture"
+            etree.SubElement(a, "material", mat)
+            etree.SubElement(a, "mesh", name=g, file=piece.mesh_file, inertia="shell")
+        for k, f in enumerate(pa.collisions):
+            etree.SubElement(a, "mesh", name=names[len(pa.visuals) + k], file=f)
+
+
+def _joint(body: etree._Element, ja: "JointAsset") -> None:
+    etree.SubElement(body, "joint", name=ja.name, type="hinge" if ja.type == "revolute" else "slide",
+                     pos="0 0 0", axis=_v(ja.axis), limited="true", range=_v(ja.limits),
+                     damping=f"{ja.damping:.9g}", frictionloss=f"{ja.frictionloss:.9g}",
+                     armature=f"{ja.armature:.9g}", actuatorfrcrange=f"{-ja.effort:.9g} {ja.effort:.9g}",
+                     actuatorfrclimited="true")
+
+
+def _body(parent_el: etree._Element, pa: "PartAsset", parent_pos: np.ndarray, ja: "JointAsset | None") -> etree._Element:
+    from twin.export import geom_names
+
+    b = etree.SubElement(parent_el, "body", name=pa.name, pos=_v(pa.pos - parent_pos))
+    etree.SubElement(b, "inertial", pos=_v(pa.com), mass=f"{pa.mass:.9g}",
+                     fullinertia=_v(pa.inertia[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]))
+    if ja is not None:
+        _joint(b, ja)
+    names = geom_names(pa)
+    for k, piece in enumerate(pa.visuals):
+        etree.SubElement(b, "geom", {"name": names[k], "class": "visual", "mesh": names[k],
+                                     "material": f"{names[k]}_material"})
+    for k in range(len(pa.collisions)):
+        g = names[len(pa.visuals) + k]
+        etree.SubElement(b, "geom", {"name": g, "class": "collision", "mesh": g})
+    return b
+
+
+def mjcf_tree(layout: "AssetLayout") -> etree._ElementTree:
+    """The MJCF document (asset.xml) for ``layout``."""
+    root = etree.Element("mujoco", model=layout.name)
+    etree.SubElement(root, "compiler", angle="radian", meshdir="assets", texturedir="assets",
+                     autolimits="true", inertiafromgeom="false")
+    etree.SubElement(root, "option", integrator="implicitfast")
+    _defaults(root, layout.name)
+    _assets(root, layout)
+    world = etree.SubElement(root, "worldbody")
+    joint_of = {ja.child: ja for ja in layout.joints}
+    by_name = {pa.name: pa for pa in layout.parts}
+    els: dict[str, etree._Element] = {}
+    for pa in layout.parts:  # depth-first: parents come first
+        if pa.parent is None:  # the base: no joint, welded to the world
+            els[pa.name] = _body(world, pa, np.zeros(3), None)
+            els[pa.name].set("childclass", layout.name)
+        else:
+            els[pa.name] = _body(els[pa.parent], pa, by_name[pa.parent].pos, joint_of[pa.name])
+    if not layout.self_collision:
+        _excludes(root, layout)
+    key = etree.SubElement(root, "keyframe")
+    for s in layout.states:
+        etree.SubElement(key, "key", name=s, qpos=_v([ja.state_values.get(s, 0.0) for ja in layout.joints]))
+    return etree.ElementTree(root)
+
+
+def _excludes(root: etree._Element, layout: "AssetLayout") -> None:
+    names = [pa.name for pa in layout.parts if pa.collisions]
+    parent = {pa.name: pa.parent for pa in layout.parts}
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:] if parent[a] != b and parent[b] != a]
+    if pairs:
+        c = etree.SubElement(root, "contact")
+        for a, b in pairs:
+            etree.SubElement(c, "exclude", body1=a, body2=b)
+
+
+def write_mjcf(layout: "AssetLayout", path: str) -> str:
+    """Write asset.xml; returns ``path``."""
+    mjcf_tree(layout).write(path, pretty_print=True, encoding="utf-8")
+    return path
+
+
+def write_scene(layout: "AssetLayout", path: str, asset_file: str = "asset.xml") -> str:
+    """Write scene.xml: the asset included, a checker floor at the object's lowest point, a light and
+    a camera framing the object (sizes relative to the object's diagonal)."""
+    d = max(layout.diagonal, 1e-6)
+    root = etree.Element("mujoco", model=f"{layout.name} scene")
+    etree.SubElement(root, "include", file=asset_file)
+    etree.SubElement(root, "statistic", center=_v([0, 0, layout.floor_z + 0.3 * d]), extent=f"{d:.6g}")
+    vis = etree.SubElement(root, "visual")
+    etree.SubElement(vis, "headlight", diffuse="0.6 0.6 0.6", ambient="0.3 0.3 0.3", specular="0 0 0")
+    etree.SubElement(vis, "global", azimuth="120", elevation="-20")
+    etree.SubElement(vis, "map", znear="0.01", zfar="50")  # × extent
+    a = etree.SubElement(root, "asset")
+    etree.SubElement(a, "texture", type="skybox", builtin="gradient", rgb1="0.3 0.5 0.7", rgb2="0 0 0",
+                     width="512", height="3072")
+    etree.SubElement(a, "texture", name="groundplane", type="2d", builtin="checker", mark="edge",
+                     rgb1="0.2 0.3 0.4", rgb2="0.1 0.2 0.3", markrgb="0.8 0.8 0.8", width="300", height="300")
+    etree.SubElement(a, "material", name="groundplane", texture="groundplane", texuniform="true",
+                     texrepeat="5 5", reflectance="0.2")
+    w = etree.SubElement(root, "worldbody")
+    etree.SubElement(w, "light", name="key", pos=_v([0, 0, layout.floor_z + 3 * d]), dir="0 0 -1",
+                     directional="true")
+    etree.SubElement(w, "geom", name="floor", type="plane", material="groundplane",
+                     pos=_v([0, 0, layout.floor_z]), size=_v([2 * d, 2 * d, 0.05 * d]))
+    etree.ElementTree(root).write(path, pretty_print=True, encoding="utf-8")
+    return path

@@ -1,0 +1,79 @@
+"""URDF writer (lxml) for an ``AssetLayout`` built by ``twin.export``.
+
+One link per part (base first), one joint per movable part with its origin at the pivot (relative to
+the parent link frame, no rotation), the axis in the joint frame, limits, effort/velocity and
+``<dynamics damping friction>``; one ``<collision>`` per convex hull. Mesh paths are relative to the
+URDF (``assets/...``). A ``<mujoco><compiler .../></mujoco>`` extension element lets MuJoCo's URDF
+importer find the meshes and keep our inertials; other parsers ignore it.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from lxml import etree
+
+if TYPE_CHECKING:
+    from twin.export import AssetLayout, PartAsset
+
+
+def _v(x) -> str:
+    return " ".join(f"{float(a):.9g}" for a in np.asarray(x).reshape(-1))
+
+
+def _inertial(link: etree._Element, pa: "PartAsset") -> None:
+    e = etree.SubElement(link, "inertial")
+    etree.SubElement(e, "origin", xyz=_v(pa.com), rpy="0 0 0")
+    etree.SubElement(e, "mass", value=f"{pa.mass:.9g}")
+    I = pa.inertia
+    etree.SubElement(e, "inertia", ixx=f"{I[0, 0]:.9g}", ixy=f"{I[0, 1]:.9g}", ixz=f"{I[0, 2]:.9g}",
+                     iyy=f"{I[1, 1]:.9g}", iyz=f"{I[1, 2]:.9g}", izz=f"{I[2, 2]:.9g}")
+
+
+def _link(robot: etree._Element, pa: "PartAsset", assets_rel: str) -> None:
+    from twin.export import geom_names
+
+    link = etree.SubElement(robot, "link", name=pa.name)
+    _inertial(link, pa)
+    names = geom_names(pa)
+    for k, piece in enumerate(pa.visuals):
+        vis = etree.SubElement(link, "visual", name=names[k])
+        etree.SubElement(vis, "origin", xyz="0 0 0", rpy="0 0 0")
+        geo = etree.SubElement(vis, "geometry")
+        etree.SubElement(geo, "mesh", filename=f"{assets_rel}/{piece.mesh_file}", scale="1 1 1")
+        mat = etree.SubElement(vis, "material", name=f"{names[k]}_material")
+        etree.SubElement(mat, "color", rgba=_v(piece.rgba))
+        if piece.texture_file:
+            etree.SubElement(mat, "texture", filename=f"{assets_rel}/{piece.texture_file}")
+    for k, f in enumerate(pa.collisions):
+        col = etree.SubElement(link, "collision", name=names[len(pa.visuals) + k])
+        etree.SubElement(col, "origin", xyz="0 0 0", rpy="0 0 0")
+        geo = etree.SubElement(col, "geometry")
+        etree.SubElement(geo, "mesh", filename=f"{assets_rel}/{f}", scale="1 1 1")
+
+
+def urdf_tree(layout: "AssetLayout", assets_rel: str = "assets") -> etree._ElementTree:
+    """The URDF document for ``layout``."""
+    robot = etree.Element("robot", name=layout.name)
+    mj = etree.SubElement(robot, "mujoco")
+    etree.SubElement(mj, "compiler", strippath="false", discardvisual="true", balanceinertia="false",
+                     fusestatic="false", angle="radian")
+    pos = {pa.name: pa.pos for pa in layout.parts}
+    for pa in layout.parts:
+        _link(robot, pa, assets_rel)
+    for ja in layout.joints:
+        j = etree.SubElement(robot, "joint", name=ja.name, type=ja.type)
+        etree.SubElement(j, "parent", link=ja.parent)
+        etree.SubElement(j, "child", link=ja.child)
+        etree.SubElement(j, "origin", xyz=_v(pos[ja.child] - pos[ja.parent]), rpy="0 0 0")
+        etree.SubElement(j, "axis", xyz=_v(ja.axis))
+        etree.SubElement(j, "limit", lower=f"{ja.limits[0]:.9g}", upper=f"{ja.limits[1]:.9g}",
+                         effort=f"{ja.effort:.9g}", velocity=f"{ja.velocity:.9g}")
+        etree.SubElement(j, "dynamics", damping=f"{ja.damping:.9g}", friction=f"{ja.frictionloss:.9g}")
+    return etree.ElementTree(robot)
+
+
+def write_urdf(layout: "AssetLayout", path: str, assets_rel: str = "assets") -> str:
+    """Write the URDF to ``path`` (mesh paths relative to it); returns ``path``."""
+    urdf_tree(layout, assets_rel).write(path, pretty_print=True, xml_declaration=True, encoding="utf-8")
+    return path
