@@ -1,2 +1,65 @@
-"""`gear-twin evaluate` (commands register on gear.cli._app.app)."""
-from gear.cli._app import app  # noqa: F401
+"""`gear-twin eval RESULT_DIR OBJ_DIR`: articulation + chamfer metrics against the capture's gt/.
+
+Prints a table and writes RESULT_DIR/metrics.json (see ``gear.metrics.evaluate``)."""
+from __future__ import annotations
+
+import typer
+
+from gear.cli._app import app
+
+
+def _fmt(x, digits: int = 3) -> str:
+    return "—" if x is None else f"{x:.{digits}f}"
+
+
+def render_table(m: dict):
+    """A rich Table of the metrics dict (one row per metric, then one per joint / part)."""
+    from rich.table import Table
+
+    t = Table(title=f"gear-twin eval: {m['num_joints_pred']} predicted / {m['num_joints_gt']} GT joints")
+    for col in ("metric", "start", "end", "mean"):
+        t.add_column(col, justify="left" if col == "metric" else "right")
+    t.add_row("Axis Ang (deg)", "", "", _fmt(m["axis_ang"]))
+    t.add_row("Axis Pos (x10)", "", "", _fmt(m["axis_pos"]))
+    t.add_row("Geo Dist (deg / units)", "", "", _fmt(m["geo_dist"]))
+    for key, name in (("cd_s", "CD-s"), ("cd_m", "CD-m"), ("cd_w", "CD-w")):
+        c = m[key]
+        t.add_row(f"{name} (x1000)", _fmt(c["start"]), _fmt(c["end"]), _fmt(c["mean"]))
+    for j in m["joints"]:
+        errs = f"ang {_fmt(j['axis_ang'])}  pos {_fmt(j['axis_pos'])}  geo {_fmt(j['geo_dist'])}"
+        t.add_row(f"joint {j['gt']} ({j['type']}) -> part {j['pred_part']}", j["status"], "", errs)
+    for c in m["cd_parts"]:
+        t.add_row(f"CD part {c['gt_part']} -> {c['pred_part']} ({c['pairing']})",
+                  _fmt(c["start"]), _fmt(c["end"]), _fmt(c["mean"]))
+    return t
+
+
+@app.command("eval")
+def eval_cmd(
+    result_dir: str = typer.Argument(..., help="Reconstruction output folder (result.json + parts/)."),
+    obj_dir: str = typer.Argument(..., help="Capture folder holding gt/ (trans.json + GT meshes)."),
+    samples: int = typer.Option(10_000, help="Surface samples per mesh for chamfer distances."),
+    seeds: int = typer.Option(3, help="Number of sampling seeds (0..n-1) averaged over."),
+) -> None:
+    """Evaluate a reconstruction against ground truth; prints a table, writes RESULT_DIR/metrics.json."""
+    import json
+    import os
+
+    from rich.console import Console
+
+    from gear.errors import InputError
+    from gear.metrics import evaluate
+
+    console = Console()
+    try:
+        m = evaluate(result_dir, obj_dir, n_samples=samples, seeds=tuple(range(seeds)))
+    except (InputError, FileNotFoundError, ValueError) as e:
+        console.print(f"[red]error:[/red] {e}")
+        raise typer.Exit(2) from e
+    console.print(render_table(m))
+    for f in m["failures"]:
+        console.print(f"[yellow]failure:[/yellow] {f}")
+    path = os.path.join(result_dir, "metrics.json")
+    with open(path, "w") as fh:
+        json.dump(m, fh, indent=2)
+    console.print(f"wrote {path}")
