@@ -145,12 +145,9 @@ def test_missing_mesh_is_a_failure(obj_dir, tmp_path):
 
 
 def _invoke(args: list[str]):
-    import click
-    import typer
-
     from gear.cli import app
 
-    if not isinstance(typer.main.get_command(app), click.Group):  # typer collapses a one-command app
+    if len(app.registered_commands) == 1 and app.registered_callback is None:  # typer collapses a 1-command app
         args = args[1:]
     return CliRunner().invoke(app, args)
 
