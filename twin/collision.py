@@ -1,7 +1,7 @@
 """Collision geometry per part: CoACD approximate convex decomposition (in a subprocess with a time
 limit) or the plain convex hull, with hull-count and hull-vertex caps suitable for MuJoCo and PyBullet.
 
-Every degradation (CoACD timed out / failed / missing, hull simplified) is logged and returned as a
+Every degradation (CoACD timed out / failed / missing) is logged and returned as a
 note so the exporter can record it in ``AssetPaths.report['degraded']``.
 
 Run as ``python -m twin.collision IN.npz OUT.npz PARAMS.json`` this module is its own CoACD worker.
@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from twin.meshes import clean_mesh
+from twin.meshes import clean_mesh, solid_components
 
 if TYPE_CHECKING:
     import trimesh
@@ -45,7 +45,13 @@ class CollisionResult:
 
 
 def part_collision(mesh: "trimesh.Trimesh", settings: "ExportSettings", name: str = "part") -> CollisionResult:
-    """Collision hulls for one part mesh following ``settings.collision``."""
+    """Collision hulls for one part mesh following ``settings.collision``:
+
+    - 'coacd': CoACD decomposition (time-limited subprocess; convex hull on failure, noted);
+    - 'components': one hull per closed piece (exact for parts made of convex primitives);
+    - 'convex_hull': one hull of the whole part;
+    - 'none': no collision geometry.
+    Hulls are capped to ``max_convex_hull`` (the smallest merged into one hull) and ``max_ch_vertex``."""
     t0 = time.perf_counter()
     if settings.collision == "none":
         return CollisionResult((), "none", 0.0)
@@ -53,23 +59,33 @@ def part_collision(mesh: "trimesh.Trimesh", settings: "ExportSettings", name: st
     notes: list[str] = []
     method = settings.collision
     hulls: list = []
-    if settings.collision == "coacd":
+    if method == "coacd":
         hulls, note = run_coacd_limited(m, settings)
         if note:
             notes.append(f"{name}: {note}; fell back to the convex hull")
             log.warning(notes[-1])
             method = "convex_hull"
+    elif method == "components":
+        hulls = [convex_hull(c) for c in solid_components(mesh) if len(c.faces) >= 4]
+        hulls = [h for h in hulls if h.volume > 0]
+        hulls.sort(key=lambda h: -h.volume)
+    elif method != "convex_hull":
+        raise ValueError(f"unknown collision method {method!r} (coacd | components | convex_hull | none)")
     if not hulls:
         hulls = [convex_hull(m)]
-    capped = []
-    for h in hulls[: settings.max_convex_hull if settings.max_convex_hull > 0 else None]:
-        c = cap_hull_vertices(h, settings.max_ch_vertex)
-        if len(c.vertices) < len(h.vertices) and len(h.vertices) > settings.max_ch_vertex:
-            notes.append(f"{name}: hull simplified {len(h.vertices)} -> {len(c.vertices)} vertices")
-        capped.append(c)
-    if settings.max_convex_hull > 0 and len(hulls) > settings.max_convex_hull:
-        notes.append(f"{name}: kept the {settings.max_convex_hull} largest of {len(hulls)} hulls")
+    cap = settings.max_convex_hull
+    if cap > 0 and len(hulls) > cap:
+        log.info("%s: %d hulls, the %d smallest merged into one", name, len(hulls), len(hulls) - cap + 1)
+        rest = np.concatenate([np.asarray(h.vertices) for h in hulls[cap - 1:]])
+        hulls = hulls[: cap - 1] + [convex_hull(_points_mesh(rest))]
+    capped = [cap_hull_vertices(h, settings.max_ch_vertex) for h in hulls]
     return CollisionResult(tuple(capped), method, time.perf_counter() - t0, tuple(notes))
+
+
+def _points_mesh(p: np.ndarray):
+    import trimesh
+
+    return trimesh.PointCloud(p)
 
 
 def convex_hull(mesh: "trimesh.Trimesh") -> "trimesh.Trimesh":

@@ -33,8 +33,9 @@ GRAVITY = 9.81
 class ExportSettings:
     """How an ArticulatedObject becomes URDF + MJCF (preset table ``[export]``)."""
 
-    collision: Literal["coacd", "convex_hull", "none"] = "coacd"
-    """Collision geometry per part: CoACD decomposition, one convex hull, or none."""
+    collision: Literal["coacd", "components", "convex_hull", "none"] = "coacd"
+    """Collision geometry per part: CoACD decomposition, one hull per closed piece (exact for parts
+    built from convex primitives), one convex hull, or none."""
     coacd_threshold: float = 0.08
     """CoACD concavity threshold (smaller = more, tighter hulls; slower)."""
     max_convex_hull: int = 16

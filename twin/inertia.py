@@ -43,10 +43,14 @@ def shift_inertia(I_com: np.ndarray, mass: float, d: np.ndarray) -> np.ndarray:
 
 
 def volume_source(mesh, hulls) -> tuple[str, list]:
-    """Which solids define the volume: ('mesh', [mesh]) when watertight with positive volume, else
+    """Which solids define the volume: ('mesh', closed pieces) when every piece of the mesh is watertight
+    with positive volume, else
     ('hulls', hulls) or ('convex_hull', [hull of mesh])."""
-    if mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0:
-        return "mesh", [mesh]
+    from twin.meshes import solid_components
+
+    pieces = solid_components(mesh)
+    if pieces and all(p.is_watertight and p.is_winding_consistent and p.volume > 0 for p in pieces):
+        return "mesh", pieces
     if hulls:
         return "hulls", list(hulls)
     return "convex_hull", [mesh.convex_hull]

@@ -60,6 +60,23 @@ def _unique_faces(faces: np.ndarray) -> np.ndarray:
     return mask
 
 
+def solid_components(mesh) -> list:
+    """Closed pieces of a mesh, vertices merged by position only (uv seams ignored): the face groups in
+    ``mesh.metadata['solid_faces']`` when present (meshes made of primitives), else its connected
+    components. The caller checks watertightness."""
+    import trimesh
+
+    counts = mesh.metadata.get("solid_faces") if isinstance(getattr(mesh, "metadata", None), dict) else None
+    if not counts or sum(counts) != len(mesh.faces):
+        m = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=True)
+        return list(m.split(only_watertight=False))
+    out, start = [], 0
+    for n in counts:
+        out.append(trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces[start:start + n]), process=True))
+        start += n
+    return out
+
+
 def decimate(mesh, max_faces: int, seed: int = 0):
     """Quadric decimation (fast-simplification) down to ``max_faces``; uv and vertex colours follow
     the surviving vertices. Returns the mesh unchanged when it is within budget."""

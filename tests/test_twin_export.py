@@ -1,0 +1,216 @@
+"""twin.export: every procedural object -> URDF + MJCF; round trips through yourdfpy and MuJoCo; the
+URDF loads in MuJoCo's compiler and in PyBullet with no warnings; 10 s of simulation stay finite and
+inside the joint limits."""
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+
+import numpy as np
+import pytest
+
+from twin import procedural
+from twin.export import ExportSettings, export
+
+FAST = ExportSettings(collision="components")
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """name -> (ArticulatedObject, AssetPaths) for all 10 procedural objects (seed 0)."""
+    out = {}
+    root = tmp_path_factory.mktemp("assets")
+    for name in procedural.NAMES:
+        obj = procedural.make(name, seed=0)
+        out[name] = (obj, export(obj, str(root / name), FAST))
+    return out
+
+
+def capture_fds(fn):
+    """Run ``fn`` with the process's fd 1 and 2 redirected to a file (C-level prints included);
+    returns (result, captured text)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 1)
+        os.dup2(tmp.fileno(), 2)
+        try:
+            result = fn()
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+        tmp.seek(0)
+        return result, tmp.read().decode(errors="replace")
+
+
+def expected_joints(obj):
+    """name -> (type, axis, origin relative to the parent's body frame, limits) from the model."""
+    pos = {0: np.zeros(3)}
+    for j in obj.joints:
+        pos[j.child] = np.asarray(j.origin, float)
+    return {j.name: (j.type, np.asarray(j.axis, float), pos[j.child] - pos[j.parent], tuple(j.limits)) for j in obj.joints}
+
+
+@pytest.mark.parametrize("name", procedural.NAMES)
+def test_urdf_roundtrip_yourdfpy(exported, name):
+    import yourdfpy
+
+    obj, paths = exported[name]
+    robot = yourdfpy.URDF.load(paths.urdf, build_scene_graph=False, load_meshes=False)
+    assert robot.validate(), robot.errors
+    exp = expected_joints(obj)
+    assert set(robot.joint_map) == set(exp)
+    for jn, (jt, axis, origin, lim) in exp.items():
+        j = robot.joint_map[jn]
+        assert j.type == jt
+        np.testing.assert_allclose(j.axis, axis, atol=1e-7)
+        np.testing.assert_allclose(j.origin[:3, 3], origin, atol=1e-7)
+        np.testing.assert_allclose(j.origin[:3, :3], np.eye(3), atol=1e-9)
+        np.testing.assert_allclose([j.limit.lower, j.limit.upper], lim, atol=1e-7)
+        assert float(j.dynamics.damping) > 0 and float(j.dynamics.friction) > 0
+    for link in robot.robot.links:
+        assert link.inertial.mass > 0
+        assert link.collisions, f"{link.name} has no collision"
+        assert all(os.path.isfile(os.path.join(os.path.dirname(paths.urdf), c.geometry.mesh.filename))
+                   for c in link.collisions + link.visuals)
+
+
+def _mj_joints(model):
+    import mujoco
+
+    out = {}
+    for i in range(model.njnt):
+        b = model.jnt_bodyid[i]
+        t = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute", int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic"}[int(model.jnt_type[i])]
+        out[model.joint(i).name] = (t, model.jnt_axis[i].copy(), model.body_pos[b].copy(), tuple(model.jnt_range[i]),
+                                    model.body_quat[b].copy())
+    return out
+
+
+@pytest.mark.parametrize("name", procedural.NAMES)
+def test_mjcf_and_urdf_compile_in_mujoco(exported, name):
+    import mujoco
+
+    obj, paths = exported[name]
+    exp = expected_joints(obj)
+    for path in (paths.mjcf, paths.urdf, paths.scene_xml):
+        model, out = capture_fds(lambda: mujoco.MjModel.from_xml_path(path))
+        assert "warning" not in out.lower(), out
+        got = _mj_joints(model)
+        assert set(got) == set(exp), path
+        for jn, (jt, axis, origin, lim) in exp.items():
+            t, a, o, r, q = got[jn]
+            assert t == jt
+            np.testing.assert_allclose(a, axis, atol=1e-6)
+            np.testing.assert_allclose(o, origin, atol=1e-6)
+            np.testing.assert_allclose(r, lim, atol=1e-6)
+            np.testing.assert_allclose(np.abs(q), [1, 0, 0, 0], atol=1e-9)
+    model = mujoco.MjModel.from_xml_path(paths.mjcf)
+    assert model.nkey == 2 and [model.key(k).name for k in range(2)] == ["start", "end"]
+    for k, state in enumerate(["start", "end"]):
+        for jn, v in obj.qpos(state).items():
+            assert model.key_qpos[k][model.jnt_qposadr[model.joint(jn).id]] == pytest.approx(v, abs=1e-7)
+    # joint dynamics are written, not dropped
+    assert (model.dof_damping > 0).all() and (model.dof_frictionloss > 0).all() and (model.dof_armature > 0).all()
+    # geom -> part mapping: every geom is in the body named after its part
+    geom_part = paths.report["geom_part"]
+    for g in range(model.ngeom):
+        gname = model.geom(g).name
+        assert geom_part[gname] == model.body(model.geom_bodyid[g]).name
+        vis = model.geom_group[g] == 2
+        assert vis == (model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0)
+        assert model.geom_group[g] in (2, 3)
+
+
+def _mujoco_step(path: str, obj, seconds: float = 10.0):
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_path(path)
+    data = mujoco.MjData(model)
+    for jn, v in obj.qpos("start").items():
+        data.qpos[model.jnt_qposadr[model.joint(jn).id]] = v
+    n = int(seconds / model.opt.timestep)
+    worst = 0.0
+    for _ in range(n // 50):
+        mujoco.mj_step(model, data, nstep=50)
+        assert np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()
+        lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
+        span = hi - lo
+        worst = max(worst, float(np.max(np.maximum(lo - data.qpos, data.qpos - hi) / span)))
+    return worst
+
+
+@pytest.mark.parametrize("name", procedural.NAMES)
+def test_mujoco_steps_10s_within_limits(exported, name):
+    obj, paths = exported[name]
+    for path in (paths.scene_xml, paths.urdf):
+        worst = _mujoco_step(path, obj)
+        assert worst < 0.02, f"{path}: joint beyond its limit by {worst:.3f} of its range"
+
+
+@pytest.mark.parametrize("name", procedural.NAMES)
+def test_pybullet_loads_without_warnings_and_steps(exported, name):
+    import pybullet as pb
+
+    obj, paths = exported[name]
+
+    def load():
+        cid = pb.connect(pb.DIRECT)
+        body = pb.loadURDF(paths.urdf, useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+        return cid, body
+
+    (cid, body), out = capture_fds(load)
+    try:
+        assert body >= 0
+        assert out.strip() == "", out
+        pb.setGravity(0, 0, -9.81, physicsClientId=cid)
+        info = {pb.getJointInfo(body, i, physicsClientId=cid)[1].decode(): i for i in range(pb.getNumJoints(body, physicsClientId=cid))}
+        assert set(info) == {j.name for j in obj.joints}
+        for j in obj.joints:
+            ji = pb.getJointInfo(body, info[j.name], physicsClientId=cid)
+            assert ji[2] == (pb.JOINT_REVOLUTE if j.type == "revolute" else pb.JOINT_PRISMATIC)
+            np.testing.assert_allclose([ji[8], ji[9]], j.limits, atol=1e-7)
+            pb.resetJointState(body, info[j.name], j.state_values["start"], physicsClientId=cid)
+        for _ in range(int(10 * 240)):
+            pb.stepSimulation(physicsClientId=cid)
+        for j in obj.joints:
+            q = pb.getJointState(body, info[j.name], physicsClientId=cid)[0]
+            lo, hi = j.limits
+            assert np.isfinite(q)
+            assert lo - 0.02 * (hi - lo) <= q <= hi + 0.02 * (hi - lo), (j.name, q, j.limits)
+    finally:
+        pb.disconnect(cid)
+
+
+def test_scene_renders_textured_part_colours(exported):
+    """The rendered door shows its texture (not a flat grey): pixel colours vary like the image."""
+    import mujoco
+
+    obj, paths = exported["cabinet_door"]
+    model = mujoco.MjModel.from_xml_path(paths.scene_xml)
+    assert model.ntex >= 2 and model.nmat >= 2  # door / base textures (+ floor)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_forward(model, data)
+    with mujoco.Renderer(model, 96, 128) as r:
+        cam = mujoco.MjvCamera()
+        lo, hi = obj.bounds()
+        cam.lookat[:] = (lo + hi) / 2
+        cam.distance = 1.2 * obj.diagonal()
+        cam.azimuth, cam.elevation = 90.0, 0.0  # looking along +y at the front (-y) face
+        opt = mujoco.MjvOption()
+        r.update_scene(data, cam, opt)
+        rgb = r.render()
+        r.enable_segmentation_rendering()
+        r.update_scene(data, cam, opt)
+        seg = r.render()[..., 0]
+    door_geoms = [g for g in range(model.ngeom) if model.geom(g).name.startswith("door_visual")]
+    mask = np.isin(seg, door_geoms)
+    assert mask.sum() > 500
+    assert rgb[mask].std(axis=0).mean() > 5.0  # textured, not one flat colour
