@@ -107,7 +107,7 @@ def match_joints(preds: list[JointMotion], gts: list[JointMotion]) -> list[dict]
     """One record per GT joint: {'gt', 'pred' (index or None), 'status', errors...}.
 
     ``status``: 'matched', 'type_mismatch' (only predictions of another type were left) or 'missing'
-    (fewer predictions than GT joints). Maximises the number of same-type matches, then minimises the
+    (no valid prediction left; predictions of type 'invalid' never match). Maximises the number of same-type matches, then minimises the
     summed error — the optimum over all permutations.
     """
     from scipy.optimize import linear_sum_assignment
@@ -123,7 +123,7 @@ def match_joints(preds: list[JointMotion], gts: list[JointMotion]) -> list[dict]
     if cost.size:
         rows, cols = linear_sum_assignment(cost)
         pairs = {int(i): int(j) for i, j in zip(rows, cols) if (i, j) in errs}
-    left = [j for j in range(len(preds)) if j not in pairs.values()]
+    left = [j for j in range(len(preds)) if j not in pairs.values() and preds[j].type in ("revolute", "prismatic")]
     out = []
     for i, g in enumerate(gts):
         rec = {"gt": i, "type": g.type, "pred": pairs.get(i), "axis_ang": None, "axis_pos": None, "geo_dist": None}
@@ -189,7 +189,14 @@ def _pred_motions(result) -> tuple[list[JointMotion], list[str]]:
             motion = 0.0
         else:
             motion = float(sv["end"]) - float(sv["start"])
-        out.append(JointMotion(j.type, np.asarray(j.axis, np.float64), np.asarray(j.origin, np.float64), motion))
+        axis, origin = np.asarray(j.axis, np.float64), np.asarray(j.origin, np.float64)
+        jtype = j.type
+        if not (np.all(np.isfinite(axis)) and np.linalg.norm(axis) > 1e-12 and np.all(np.isfinite(origin))
+                and np.isfinite(motion)) or jtype not in ("revolute", "prismatic"):
+            problems.append(f"predicted joint of part {j.part} is invalid (type {j.type!r}, axis {axis.tolist()}, "
+                            f"origin {origin.tolist()}, motion {motion}); it matches nothing")
+            jtype = "invalid"
+        out.append(JointMotion(jtype, axis, origin, motion))
     return out, problems
 
 

@@ -163,3 +163,11 @@ def test_cli_eval_writes_metrics_json(obj_dir, tmp_path):
     assert m["axis_ang"] == pytest.approx(0.0, abs=1e-6) and m["settings"]["seeds"] == [0]
     r = _invoke(["eval", str(tmp_path / "nothing"), obj_dir])
     assert r.exit_code == 2 and "no result.json" in r.output
+
+
+def test_invalid_prediction_matches_nothing(obj_dir, tmp_path):
+    joints, meshes = _object()
+    broken = [GTJoint("revolute", (0.0, 0.0, 0.0), joints[0].origin, 0.0, 1.0), joints[1]]
+    m = evaluate(_result(str(tmp_path / "inv"), broken, meshes), obj_dir, n_samples=SAMPLES, seeds=(0,))
+    assert m["joints"][0]["status"] == "missing" and m["joints"][1]["status"] == "matched"
+    assert any("is invalid" in f for f in m["failures"])
