@@ -168,6 +168,8 @@ def test_cli_eval_writes_metrics_json(obj_dir, tmp_path):
 def test_invalid_prediction_matches_nothing(obj_dir, tmp_path):
     joints, meshes = _object()
     broken = [GTJoint("revolute", (0.0, 0.0, 0.0), joints[0].origin, 0.0, 1.0), joints[1]]
-    m = evaluate(_result(str(tmp_path / "inv"), broken, meshes), obj_dir, n_samples=SAMPLES, seeds=(0,))
+    with np.errstate(invalid="ignore"):  # the helper's 4x4 transform of a zero axis is NaN, as a broken result's
+        out = _result(str(tmp_path / "inv"), broken, meshes)
+    m = evaluate(out, obj_dir, n_samples=SAMPLES, seeds=(0,))
     assert m["joints"][0]["status"] == "missing" and m["joints"][1]["status"] == "matched"
     assert any("is invalid" in f for f in m["failures"])
