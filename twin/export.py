@@ -1,7 +1,7 @@
 """``export(obj, out_dir, settings) -> AssetPaths``: one ArticulatedObject -> a simulator asset folder
 laid out like mujoco_menagerie::
 
-    out_dir/asset.urdf   out_dir/asset.xml (MJCF)   out_dir/scene.xml (floor, light, includes asset.xml)
+    out_dir/asset.urdf   out_dir/asset.xml (MJCF, the URDF's stem)   out_dir/scene.xml (floor, light, includes asset.xml)
     out_dir/assets/      {part}_visual*.obj/.mtl/.png, {part}_collision_{k}.obj
     out_dir/README.md    how the asset was derived (source, settings, joint table, frame transform)
 
@@ -157,8 +157,13 @@ class AssetLayout:
     floor_z: float
 
 
-def export(obj: ArticulatedObject, out_dir: str, settings: ExportSettings = ExportSettings()) -> AssetPaths:
-    """Write URDF + MJCF + scene + meshes + README for ``obj`` into ``out_dir`` (created)."""
+def export(obj: ArticulatedObject, out_dir: str, settings: ExportSettings = ExportSettings(),
+           urdf_name: str = "asset.urdf") -> AssetPaths:
+    """Write URDF + MJCF + scene + meshes + README for ``obj`` into ``out_dir`` (created). The MJCF
+    takes the URDF's stem (``asset.urdf`` -> ``asset.xml``)."""
+    if not urdf_name.endswith(".urdf") or os.sep in urdf_name:
+        raise ValueError(f"urdf_name must be a file name ending in .urdf, got {urdf_name!r}")
+    stem = urdf_name[: -len(".urdf")]
     from twin.mjcf import write_mjcf, write_scene
     from twin.urdf import write_urdf
 
@@ -167,7 +172,7 @@ def export(obj: ArticulatedObject, out_dir: str, settings: ExportSettings = Expo
     os.makedirs(assets, exist_ok=True)
     layout, report = build_layout(obj, assets, settings)
     paths = AssetPaths(
-        urdf=os.path.join(out_dir, "asset.urdf"), mjcf=os.path.join(out_dir, "asset.xml"),
+        urdf=os.path.join(out_dir, urdf_name), mjcf=os.path.join(out_dir, f"{stem}.xml"),
         scene_xml=os.path.join(out_dir, "scene.xml"), readme=os.path.join(out_dir, "README.md"),
         assets_dir=assets, report=report,
     )

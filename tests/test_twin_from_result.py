@@ -1,0 +1,123 @@
+"""twin.from_result + `gear-twin export`: a result folder written from a procedural object (meshes at a
+non-zero canonical state, vertex colours) comes back as the same model and exports a loadable asset."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from gear.io.result import ArticulationResult, JointResult, PartResult, mesh_relpath, save_result
+from twin import procedural
+from twin.from_result import load_articulated
+
+
+def write_result(obj, out_dir: str, canonical: str = "end") -> str:
+    """Save ``obj`` as an ArticulationResult: meshes posed at ``canonical`` with vertex colours."""
+    other = [s for s in obj.states if s != canonical][0]
+    posed = obj.posed_meshes(canonical)
+    meshes, parts, joints = {}, [], []
+    for k, m in enumerate(posed):
+        m = m.copy()
+        m.visual = m.visual.to_color()  # texture -> per-vertex colours, like a TSDF mesh
+        meshes[(k, canonical)] = m
+        parts.append(PartResult(k, "static" if k == 0 else f"dynamic_{k}", 100, {canonical: mesh_relpath(k, canonical)}))
+    for j in obj.joints:
+        T = j.transform(j.state_values[other]) @ np.linalg.inv(j.transform(j.state_values[canonical]))
+        joints.append(JointResult(j.child, j.type, tuple(j.axis), tuple(j.origin), dict(j.state_values),
+                                  tuple(map(tuple, T))))
+    res = ArticulationResult(canonical, tuple(parts), tuple(joints), source=f"/captures/{obj.name}")
+    save_result(res, out_dir, meshes)
+    return out_dir
+
+
+@pytest.fixture(scope="module")
+def result_dir(tmp_path_factory):
+    obj = procedural.make("cabinet_door", seed=1)
+    return obj, write_result(obj, str(tmp_path_factory.mktemp("res") / "cabinet"))
+
+
+def test_load_articulated_recovers_q0_geometry_and_joints(result_dir):
+    obj, rdir = result_dir
+    back = load_articulated(rdir)
+    assert back.states == ("start", "end") and len(back.parts) == len(obj.parts)
+    for p, q in zip(obj.parts, back.parts):  # meshes moved back from 'end' to q = 0
+        np.testing.assert_allclose(np.sort(q.mesh.vertices, axis=0), np.sort(p.mesh.vertices, axis=0), atol=1e-5)
+    for j, k in zip(obj.joints, back.joints):
+        assert j.type == k.type
+        np.testing.assert_allclose(k.axis, j.axis, atol=1e-9)
+        np.testing.assert_allclose(k.origin, j.origin, atol=1e-9)
+        assert k.state_values == pytest.approx(j.state_values)
+        lo, hi = min(j.state_values.values()), max(j.state_values.values())
+        assert k.limits == pytest.approx((lo, hi))
+    wide = load_articulated(rdir, limit_margin=0.1)
+    lo, hi = wide.joints[0].limits
+    rng = back.joints[0].limits[1] - back.joints[0].limits[0]
+    assert (lo, hi) == pytest.approx((back.joints[0].limits[0] - 0.1 * rng, back.joints[0].limits[1] + 0.1 * rng))
+
+
+def _invoke(args):
+    from gear.cli import app
+
+    if len(app.registered_commands) == 1 and app.registered_callback is None:
+        args = args[1:]
+    return CliRunner().invoke(app, args)
+
+
+def test_cli_export_writes_loadable_asset(result_dir, tmp_path):
+    import mujoco
+
+    obj, rdir = result_dir
+    urdf = tmp_path / "out" / "cab.urdf"
+    r = _invoke(["export", rdir, "-o", str(urdf), "--set", "export.collision=convex_hull"])
+    assert r.exit_code == 0, r.output
+    for f in ("cab.urdf", "cab.xml", "scene.xml", "README.md", "export_report.json"):
+        assert (tmp_path / "out" / f).is_file(), f
+    pngs = [f for f in os.listdir(tmp_path / "out" / "assets") if f.endswith(".png")]
+    assert len(pngs) == len(obj.parts)  # vertex colours baked into one texture per part
+    model = mujoco.MjModel.from_xml_path(str(tmp_path / "out" / "cab.xml"))
+    jn = [j.name for j in load_articulated(rdir).joints][0]
+    mj = model.joint(jn)
+    np.testing.assert_allclose(model.jnt_axis[mj.id], obj.joints[0].axis, atol=1e-6)
+    np.testing.assert_allclose(model.body_pos[model.jnt_bodyid[mj.id]], obj.joints[0].origin, atol=1e-6)
+    readme = (tmp_path / "out" / "README.md").read_text()
+    assert "/captures/cabinet_door" in readme and jn in readme
+    again = _invoke(["export", rdir, "-o", str(urdf)])  # existing folder, no --overwrite
+    assert again.exit_code == 2
+
+
+def test_cli_export_recenter_records_transform(result_dir, tmp_path):
+    import json
+
+    import mujoco
+
+    obj, rdir = result_dir
+    urdf = tmp_path / "rc" / "asset.urdf"
+    r = _invoke(["export", rdir, "-o", str(urdf), "--recenter", "--set", "export.collision=none"])
+    assert r.exit_code == 0, r.output
+    rep = json.loads((tmp_path / "rc" / "export_report.json").read_text())
+    lo, hi = obj.parts[0].mesh.bounds
+    t = -np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
+    np.testing.assert_allclose(np.asarray(rep["world_from_capture"])[:3, 3], t, atol=1e-9)
+    model = mujoco.MjModel.from_xml_path(str(urdf.with_suffix(".xml")))
+    b = model.jnt_bodyid[0]
+    np.testing.assert_allclose(model.body_pos[b], np.asarray(obj.joints[0].origin) + t, atol=1e-6)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    pts = []
+    for g in range(model.ngeom):  # base visual vertices in the world
+        if model.geom_bodyid[g] == model.body("base").id and model.geom_dataid[g] >= 0:
+            m = model.geom_dataid[g]
+            v = model.mesh_vert[model.mesh_vertadr[m]: model.mesh_vertadr[m] + model.mesh_vertnum[m]]
+            pts.append(v @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g])
+    pts = np.concatenate(pts)
+    assert pts[:, 2].min() == pytest.approx(0.0, abs=1e-6)  # base on the floor
+    np.testing.assert_allclose((pts[:, :2].min(0) + pts[:, :2].max(0)) / 2, 0.0, atol=1e-6)  # centred
+    assert "recentred" in (tmp_path / "rc" / "README.md").read_text()
+
+
+def test_cli_export_rejects_missing_result(tmp_path):
+    r = _invoke(["export", str(tmp_path / "nothing"), "-o", str(tmp_path / "o" / "asset.urdf")])
+    assert r.exit_code == 2
+    assert not (tmp_path / "o").exists()
