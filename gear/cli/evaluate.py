@@ -12,26 +12,32 @@ def _fmt(x, digits: int = 3) -> str:
     return "—" if x is None else f"{x:.{digits}f}"
 
 
-def render_table(m: dict):
-    """A rich Table of the metrics dict (one row per metric, then one per joint / part)."""
+def render_tables(m: dict) -> list:
+    """rich Tables of the metrics dict: summary, per joint, per movable part."""
     from rich.table import Table
 
-    t = Table(title=f"gear-twin eval: {m['num_joints_pred']} predicted / {m['num_joints_gt']} GT joints")
+    summary = Table(title=f"gear-twin eval: {m['num_joints_pred']} predicted / {m['num_joints_gt']} GT joints")
     for col in ("metric", "start", "end", "mean"):
-        t.add_column(col, justify="left" if col == "metric" else "right")
-    t.add_row("Axis Ang (deg)", "", "", _fmt(m["axis_ang"]))
-    t.add_row("Axis Pos (x10)", "", "", _fmt(m["axis_pos"]))
-    t.add_row("Geo Dist (deg / units)", "", "", _fmt(m["geo_dist"]))
+        summary.add_column(col, justify="left" if col == "metric" else "right")
+    summary.add_row("Axis Ang (deg)", "", "", _fmt(m["axis_ang"]))
+    summary.add_row("Axis Pos (x10, revolute)", "", "", _fmt(m["axis_pos"]))
+    summary.add_row("Geo Dist (deg | units)", "", "", _fmt(m["geo_dist"]))
     for key, name in (("cd_s", "CD-s"), ("cd_m", "CD-m"), ("cd_w", "CD-w")):
         c = m[key]
-        t.add_row(f"{name} (x1000)", _fmt(c["start"]), _fmt(c["end"]), _fmt(c["mean"]))
+        summary.add_row(f"{name} (x1000)", _fmt(c["start"]), _fmt(c["end"]), _fmt(c["mean"]))
+    joints = Table(title="joints (GT -> predicted part)")
+    for col in ("GT", "type", "part", "status", "Axis Ang", "Axis Pos", "Geo Dist"):
+        joints.add_column(col, justify="right" if col.startswith(("Axis", "Geo")) else "left")
     for j in m["joints"]:
-        errs = f"ang {_fmt(j['axis_ang'])}  pos {_fmt(j['axis_pos'])}  geo {_fmt(j['geo_dist'])}"
-        t.add_row(f"joint {j['gt']} ({j['type']}) -> part {j['pred_part']}", j["status"], "", errs)
+        joints.add_row(str(j["gt"]), j["type"], str(j["pred_part"] or "—"), j["status"],
+                       _fmt(j["axis_ang"]), _fmt(j["axis_pos"]), _fmt(j["geo_dist"]))
+    parts = Table(title="movable-part chamfer (x1000)")
+    for col in ("GT part", "pred part", "pairing", "start", "end", "mean"):
+        parts.add_column(col, justify="right" if col in ("start", "end", "mean") else "left")
     for c in m["cd_parts"]:
-        t.add_row(f"CD part {c['gt_part']} -> {c['pred_part']} ({c['pairing']})",
-                  _fmt(c["start"]), _fmt(c["end"]), _fmt(c["mean"]))
-    return t
+        parts.add_row(str(c["gt_part"]), str(c["pred_part"] or "—"), c["pairing"],
+                      _fmt(c["start"]), _fmt(c["end"]), _fmt(c["mean"]))
+    return [summary, joints, parts]
 
 
 @app.command("eval")
@@ -56,7 +62,8 @@ def eval_cmd(
     except (InputError, FileNotFoundError, ValueError) as e:
         console.print(f"[red]error:[/red] {e}")
         raise typer.Exit(2) from e
-    console.print(render_table(m))
+    for table in render_tables(m):
+        console.print(table)
     for f in m["failures"]:
         console.print(f"[yellow]failure:[/yellow] {f}")
     path = os.path.join(result_dir, "metrics.json")
