@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import struct
 import zlib
 
@@ -183,6 +184,15 @@ def test_empty_foreground(saved):
     _raises(saved, "frame 1: empty foreground")
 
 
+def test_truncated_image_is_corrupt(saved):
+    p = os.path.join(saved, "end/train/rgba/0001.png")
+    with open(p, "rb") as f:
+        data = f.read()
+    with open(p, "wb") as f:
+        f.write(data[: len(data) // 2])
+    _raises(saved, "transforms_train_end.json frame 1: corrupt image end/train/rgba/0001.png")
+
+
 def test_state_without_views(saved):
     _edit_json(os.path.join(saved, "transforms_train_end.json"), lambda m: m.__setitem__("frames", []))
     _raises(saved, "state 'end' has no train views")
@@ -274,6 +284,11 @@ def test_paris_format(tmp_path):
     assert (cam.fx, cam.fy, cam.cx, cam.cy) == (14.0, 15.0, W / 2, H / 2)
     assert sc.states[0].train.rgb.shape == (2, H, W, 3) and np.all(sc.states[0].train.depth == 0)
     _raises(str(root), "missing file start/train/depth/0000.png", require_depth=True)
+    os.remove(root / "end" / "camera_val.json")
+    sc = load_scene(str(root))
+    assert len(sc.states[1].test) == 0 and any("end/camera_test.json missing" in n for n in sc.notes)
+    shutil.rmtree(root / "end")
+    _raises(str(root), "state folder 'end' missing")
 
 
 def test_paris_with_depth_and_bad_key(tmp_path):

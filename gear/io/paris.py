@@ -44,7 +44,8 @@ def load_paris(root: str, *, max_pixels: int = DEFAULT_MAX_PIXELS, load_test: bo
                 if not load_test:
                     splits[split] = empty_views()
                     continue
-                if not os.path.isfile(os.path.join(root, state, "camera_test.json")):
+                if not os.path.isfile(os.path.join(root, state, "camera_test.json")) and \
+                        os.path.isfile(os.path.join(root, state, "camera_val.json")):
                     src = "val"
                     notes.append(f"{state}/camera_test.json missing: using camera_val.json as the test split")
             plans = _plan_split(root, state, src, split == "train", problems, notes, max_pixels, need_depth)
