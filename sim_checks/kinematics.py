@@ -3,6 +3,10 @@ loader's link motions between the states (joints set directly, and driven by ser
 
 A link's motion is ``X(end) @ inv(X(start))`` (world frame, see sim_checks.compare), so MJCF bodies, URDF
 links and reconstructed parts compare whatever frame each file puts them in.
+
+Servo drives run in each simulator on its own format: MuJoCo on the MJCF, PyBullet on the URDF. The URDF
+through MuJoCo is checked by loading and by set-joint kinematics only: MuJoCo welds a URDF's base to the
+world and never filters world-child contacts, and a URDF has no way to exclude them (the MJCF does).
 """
 from __future__ import annotations
 
@@ -158,6 +162,8 @@ def loader_motions(setup: Setup, loaded, settings) -> dict[str, dict]:
             continue
         Xa, Xb = mj.posed(model, qa, setup.links), mj.posed(model, qb, setup.links)
         out[f"{label}/qpos"] = {k: motion_between(Xa[k], Xb[k]) for k in Xa if k in Xb}
+        if label != "mujoco-mjcf":  # see module doc: a URDF cannot exclude base-child contacts in MuJoCo
+            continue
         servo = mj.load(path, spec_edit=lambda s: mj.add_servos(s, list(qa)))
         if servo.model is None:
             log.warning("could not add servos to %s: %s", path, servo.messages)
@@ -166,7 +172,7 @@ def loader_motions(setup: Setup, loaded, settings) -> dict[str, dict]:
         Xs, warns = mj.drive(servo.model, qa, qb, setup.links, omega=omega_ok, ramp_s=settings.ramp_s,
                              settle_s=settings.settle_s, feedforward=settings.gravity_feedforward)
         out[f"{label}/servo"] = {k: motion_between(Xa[k], Xs[k]) for k in Xa if k in Xs}
-        out[f"{label}/servo"]["_warnings"] = warns
+        out[f"{label}/servo"]["_notes"] = warns
     if loaded.pb is not None:
         s = loaded.pb
         Xa, Xb = pb.posed(s, qa), pb.posed(s, qb)
@@ -222,8 +228,10 @@ def run(setup: Setup, loaded, settings, checks: list[Check]) -> None:
     checks.extend(limit_rows(setup, loaded))
     motions = loader_motions(setup, loaded, settings)
     for key, m in motions.items():
-        warns = m.pop("_warnings", [])
-        checks.extend(_compare("kinematics", key, m, setup.ref_motion, setup, settings))
+        notes = m.pop("_notes", [])
+        rows = _compare("kinematics", key, m, setup.ref_motion, setup, settings)
+        checks.extend(replace(c, detail="; ".join([c.detail] + notes)) for c in rows)
+        warns = [n for n in notes if n.startswith("mjWARN")]
         if warns:
             checks.append(flag("kinematics", f"{key}/warnings", False, "; ".join(warns)))
     for key, m in motions.items():

@@ -189,7 +189,7 @@ def servo_step(model, data, targets: np.ndarray, kp: np.ndarray, feedforward: bo
 def drive(model, q_from: dict[str, float], q_to: dict[str, float], links, *, omega: float,
           ramp_s: float, settle_s: float, feedforward: bool) -> tuple[dict[str, np.ndarray], list[str]]:
     """Start at ``q_from``, ramp the servo targets linearly to ``q_to`` over ``ramp_s`` s, hold ``settle_s`` s
-    with gravity on; return the final link poses and runtime warnings. ``model`` must carry ``add_servos``."""
+    with gravity on; return the final link poses and notes (runtime warnings, contacts still active). ``model`` must carry ``add_servos``."""
     import mujoco
 
     model = copy.copy(model)  # gains and integrator are set on a private copy
@@ -204,7 +204,11 @@ def drive(model, q_from: dict[str, float], q_to: dict[str, float], links, *, ome
         s = min(1.0, (k + 1) / max(n_ramp, 1))
         servo_step(model, data, a + s * (b - a), kp, feedforward)
     mujoco.mj_forward(model, data)
-    return link_poses(model, data, links), warning_text(data)
+    notes = warning_text(data)
+    depth, pair, n = contacts(model, data)
+    if n:
+        notes.append(f"{n} contacts at the end of the drive, deepest {pair} ({depth:.3g} scene units)")
+    return link_poses(model, data, links), notes
 
 
 @dataclass(frozen=True)
@@ -254,19 +258,33 @@ def simulate(model, q_start: dict[str, float], seconds: float, targets=None, *, 
                tuple(warning_text(data)))
 
 
-def penetration(model, q: dict[str, float], skip: set | None = None) -> tuple[float, str]:
-    """Deepest contact between two different bodies at joint values ``q`` with parent-child filtering off,
-    except body-name pairs in ``skip`` (frozensets). Returns (depth >= 0 in scene units, 'body_a/body_b')."""
-    import mujoco
-
-    model = copy.copy(model)
-    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
-    data = mujoco.MjData(model)
-    set_q(model, data, q)
-    deepest, where = 0.0, ""
+def contacts(model, data, skip: set | None = None) -> tuple[float, str, int]:
+    """(deepest penetration, 'body_a/body_b', number of contacts) over the active contacts between
+    different bodies, except body-name pairs in ``skip`` (frozensets)."""
+    deepest, where, n = 0.0, "", 0
     for c in data.contact[: data.ncon]:
         b1, b2 = model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]
         n1, n2 = model.body(b1).name or "world", model.body(b2).name or "world"
-        if b1 != b2 and frozenset((n1, n2)) not in (skip or set()) and -c.dist > deepest:
+        if b1 == b2 or frozenset((n1, n2)) in (skip or set()):
+            continue
+        n += 1
+        if -c.dist > deepest:
             deepest, where = float(-c.dist), f"{n1}/{n2}"
-    return deepest, where
+    return deepest, where, n
+
+
+def penetration(model, relaxed, q: dict[str, float], adjacent: set) -> tuple[float, str]:
+    """Deepest penetration at joint values ``q`` over (a) every pair ``model`` really collides and (b) every
+    non-adjacent pair of ``relaxed`` (the same asset without contact excludes; parent-child filtering is
+    switched off here and ``adjacent`` body-name pairs skipped). Returns (depth >= 0, 'body_a/body_b')."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    set_q(model, data, q)
+    d1, w1, _ = contacts(model, data)
+    relaxed = copy.copy(relaxed)
+    relaxed.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
+    data = mujoco.MjData(relaxed)
+    set_q(relaxed, data, q)
+    d2, w2, _ = contacts(relaxed, data, adjacent)
+    return (d1, w1) if d1 >= d2 else (d2, w2)

@@ -79,8 +79,7 @@ def _mujoco_runs(setup, loaded, settings, checks: list[Check]) -> None:
     pen = mj.load(path, spec_edit=_drop_excludes)
     deepest, where = 0.0, ""
     for s in STATES:
-        dpt, pair = mj.penetration(pen.model if pen.model is not None else model, setup.q[s],
-                                   skip=_adjacent(setup))
+        dpt, pair = mj.penetration(model, pen.model if pen.model is not None else model, setup.q[s], _adjacent(setup))
         if dpt >= deepest:
             deepest, where = dpt, f"{pair} at {s}" if pair else ""
     checks.append(bound("physics", "mujoco/penetration", deepest / max(setup.diagonal, 1e-12), settings.penetration_tol,

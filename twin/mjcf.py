@@ -6,7 +6,8 @@ mass) and class ``collision`` (group 3). Bodies nest like the kinematic tree, bo
 pivot, joints with explicit damping / frictionloss / armature. Keyframes are named after the states
 (``start``, ``end``) with the observed joint values. Explicit inertials (``inertiafromgeom=false``).
 Unless ``self_collision``, non-adjacent body pairs get a ``<contact><exclude>`` (MuJoCo already skips
-parent-child pairs).
+parent-child pairs below a moving body); base-child pairs are always excluded, since the base is welded
+to the world and MuJoCo does not filter those.
 """
 from __future__ import annotations
 
@@ -93,8 +94,7 @@ def mjcf_tree(layout: "AssetLayout") -> etree._ElementTree:
             els[pa.name].set("childclass", layout.name)
         else:
             els[pa.name] = _body(els[pa.parent], pa, by_name[pa.parent].pos, joint_of[pa.name])
-    if not layout.self_collision:
-        _excludes(root, layout)
+    _excludes(root, layout)
     key = etree.SubElement(root, "keyframe")
     for s in layout.states:
         etree.SubElement(key, "key", name=s, qpos=_v([ja.state_values.get(s, 0.0) for ja in layout.joints]))
@@ -104,7 +104,12 @@ def mjcf_tree(layout: "AssetLayout") -> etree._ElementTree:
 def _excludes(root: etree._Element, layout: "AssetLayout") -> None:
     names = [pa.name for pa in layout.parts if pa.collisions]
     parent = {pa.name: pa.parent for pa in layout.parts}
-    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:] if parent[a] != b and parent[b] != a]
+    pairs = [] if layout.self_collision else [
+        (a, b) for i, a in enumerate(names) for b in names[i + 1:] if parent[a] != b and parent[b] != a]
+    # MuJoCo skips parent-child contacts only below a moving parent: the base is welded to the world, so
+    # its children would collide with it (a drawer inside its carcass's hulls would be stuck) unless excluded
+    base = layout.parts[0].name
+    pairs += [(base, b) for b in names if parent[b] == base and base in names]
     if pairs:
         c = etree.SubElement(root, "contact")
         for a, b in pairs:
