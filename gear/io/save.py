@@ -24,6 +24,8 @@ log = logging.getLogger(__name__)
 SPLITS = ("train", "test")
 MAX_DEPTH_MM = 65535
 """Largest depth a 16-bit millimetre PNG holds (65.535 scene units)."""
+PNG_COMPRESS_LEVEL = 3
+"""zlib level for written PNGs: ~2x faster than PIL's default 6 for ~25% larger files (lossless either way)."""
 
 
 def transforms_name(split: str, state: str) -> str:
@@ -93,9 +95,10 @@ def _save_views(views: Views, out_dir: str, state: str, split: str, time: float)
             os.makedirs(os.path.join(out_dir, os.path.dirname(paths[kind])), exist_ok=True)
         rgba = np.concatenate([views.rgb[i], views.alpha[i][..., None]], axis=-1)  # [H, W, 4]
         rgba8 = np.clip(np.rint(rgba * 255.0), 0, 255).astype(np.uint8)
-        Image.fromarray(rgba8, "RGBA").save(os.path.join(out_dir, paths["rgba"]))
+        Image.fromarray(rgba8, "RGBA").save(os.path.join(out_dir, paths["rgba"]), compress_level=PNG_COMPRESS_LEVEL)
         depth_mm = np.rint(np.nan_to_num(views.depth[i], nan=0.0) * 1000.0)  # [H, W]
-        Image.fromarray(np.clip(depth_mm, 0, MAX_DEPTH_MM).astype(np.uint16)).save(os.path.join(out_dir, paths["depth"]))
+        Image.fromarray(np.clip(depth_mm, 0, MAX_DEPTH_MM).astype(np.uint16)).save(
+            os.path.join(out_dir, paths["depth"]), compress_level=PNG_COMPRESS_LEVEL)
         if views.regions is not None:
             np.save(os.path.join(out_dir, paths["mask"]), views.regions[i].astype(np.uint16), allow_pickle=False)
         frames.append({"file_path": paths["rgba"], "time": time, "transform_matrix": opencv_to_opengl(cam.c2w).tolist()})
