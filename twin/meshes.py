@@ -69,7 +69,7 @@ def solid_components(mesh) -> list:
     counts = mesh.metadata.get("solid_faces") if isinstance(getattr(mesh, "metadata", None), dict) else None
     if not counts or sum(counts) != len(mesh.faces):
         m = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=True)
-        return list(m.split(only_watertight=False))
+        return list(m.split(only_watertight=False, repair=False))
     out, start = [], 0
     for n in counts:
         out.append(trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces[start:start + n]), process=True))

@@ -1,0 +1,101 @@
+"""twin.inertia: analytic box / cylinder inertia, parallel-axis shift, hull fallback for open meshes,
+physical-validity clamp; exported inertials match the analytic values."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from twin.inertia import is_physical, make_physical, part_inertial, shift_inertia
+
+
+def box_inertia(m, a, b, c):
+    return np.diag([m * (b * b + c * c), m * (a * a + c * c), m * (a * a + b * b)]) / 12.0
+
+
+@pytest.mark.parametrize("scale", [0.1, 1.0, 4.0])
+def test_box_mass_com_inertia_match_analytic(scale):
+    a, b, c = 0.6 * scale, 0.3 * scale, 0.2 * scale
+    m = trimesh.creation.box(extents=[a, b, c])
+    m.apply_translation([scale, 2 * scale, -scale])
+    ine = part_inertial(m, [], density=700.0)
+    mass = 700.0 * a * b * c
+    assert ine.source == "mesh" and ine.mass == pytest.approx(mass)
+    np.testing.assert_allclose(ine.com, [scale, 2 * scale, -scale], atol=1e-9 * scale)
+    np.testing.assert_allclose(ine.inertia, box_inertia(mass, a, b, c), rtol=1e-6, atol=1e-12)
+
+
+def test_total_mass_overrides_density_and_parallel_axis():
+    m = trimesh.creation.cylinder(radius=0.1, height=0.5, sections=128)
+    ine = part_inertial(m, [], density=1.0, mass=2.0)
+    assert ine.mass == 2.0
+    Izz = 0.5 * 2.0 * 0.1 ** 2
+    assert ine.inertia[2, 2] == pytest.approx(Izz, rel=2e-3)
+    d = np.array([0.3, 0.0, 0.0])
+    I_p = ine.about(ine.com + d)
+    assert I_p[2, 2] == pytest.approx(Izz + 2.0 * 0.09, rel=2e-3)  # parallel axis: + m d^2
+    assert I_p[0, 0] == pytest.approx(ine.inertia[0, 0], rel=1e-9)  # along the shift: unchanged
+
+
+def test_open_mesh_falls_back_to_hulls_then_convex_hull():
+    box = trimesh.creation.box(extents=[1.0, 1.0, 1.0])
+    open_box = trimesh.Trimesh(box.vertices, box.faces[2:])  # one side missing: not watertight
+    assert not open_box.is_watertight
+    half = trimesh.creation.box(bounds=[[-0.5, -0.5, -0.5], [0.5, 0.5, 0.0]])
+    ine = part_inertial(open_box, [half], density=10.0)
+    assert ine.source == "hulls" and ine.mass == pytest.approx(5.0)
+    np.testing.assert_allclose(ine.com, [0, 0, -0.25], atol=1e-9)
+    ine2 = part_inertial(open_box, [], density=10.0)
+    assert ine2.source == "convex_hull" and ine2.mass == pytest.approx(10.0)
+    np.testing.assert_allclose(ine2.inertia, box_inertia(10.0, 1, 1, 1), atol=1e-9)
+
+
+def test_make_physical_fixes_degenerate_and_violating_tensors():
+    rod = np.diag([0.0, 1.0, 1.0])  # a line: zero moment about its axis
+    assert not is_physical(rod)
+    assert is_physical(make_physical(rod))
+    bad = np.diag([0.1, 0.1, 1.0])  # violates A + B >= C
+    fixed = make_physical(bad)
+    assert is_physical(fixed)
+    w = np.linalg.eigvalsh(fixed)
+    assert w[2] == pytest.approx(1.0) and w[0] + w[1] >= w[2]
+    good = box_inertia(3.0, 1, 2, 3)
+    np.testing.assert_allclose(make_physical(good), good, rtol=1e-9)  # valid tensors are untouched
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-5, 5), min_size=9, max_size=9))
+def test_make_physical_always_valid(vals):
+    A = np.asarray(vals).reshape(3, 3)
+    I = A @ A.T  # any PSD matrix, possibly singular or violating the triangle inequality
+    if np.abs(I).max() < 1e-6:
+        I = I + np.eye(3) * 1e-3
+    assert is_physical(make_physical(I), tol=1e-7)
+
+
+def test_shift_inertia_is_symmetric_and_grows():
+    I = box_inertia(1.0, 1, 1, 1)
+    J = shift_inertia(I, 1.0, np.array([1.0, 2.0, 3.0]))
+    np.testing.assert_allclose(J, J.T)
+    assert np.all(np.linalg.eigvalsh(J - I) >= -1e-12)
+
+
+def test_exported_inertial_matches_model(tmp_path):
+    """A procedural door's MJCF inertial equals mass from volume × density and a physical tensor."""
+    import mujoco
+
+    from twin import procedural
+    from twin.export import ExportSettings, export
+    from twin.meshes import solid_components
+
+    obj = procedural.make("cabinet_door", seed=0)
+    paths = export(obj, str(tmp_path / "c"), ExportSettings(collision="convex_hull", density=450.0))
+    model = mujoco.MjModel.from_xml_path(paths.mjcf)
+    door = obj.parts[1]
+    vol = sum(s.volume for s in solid_components(door.mesh))
+    assert model.body_mass[model.body("door").id] == pytest.approx(450.0 * vol, rel=1e-6)
+    for b in range(1, model.nbody):
+        w = model.body_inertia[b]
+        assert (w > 0).all() and w.sum() >= 2 * w.max() * (1 - 1e-6)
