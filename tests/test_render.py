@@ -135,7 +135,7 @@ def _weights(cam, seed=1):
     return [torch.randn(cam.height, cam.width, c, generator=g, dtype=torch.float64) for c in (3, 1, 1, 3, 2)]
 
 
-@pytest.mark.parametrize("backend", ["torch"])
+@pytest.mark.parametrize("backend", ["torch", "cpp"])
 def test_gradcheck_all_parameters(backend):
     cam = _cam(20, 16)
     inputs = [t.requires_grad_(True) for t in _tiny_scene()]

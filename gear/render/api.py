@@ -115,7 +115,7 @@ def render(surfels: Surfels, camera, *, features: torch.Tensor | None = None,
 
 
 def _render_cpu(surfels: Surfels, cam: TorchCamera, features, settings: RasterSettings, name: str):
-    proj = project(surfels, cam, settings)
+    proj = project(surfels, cam, settings, binner="cpp" if name == "cpp" else "torch")
     parts = [surfels.colors] + ([features] if features is not None else []) + [proj.normals]
     vals = torch.cat([p.to(surfels.dtype) for p in parts], dim=1)  # [N, 3 + C + 3]
     if name == "cpp":

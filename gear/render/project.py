@@ -70,6 +70,8 @@ class Projected:
     """[N] camera z of the centres (sort key; no grad)."""
     visible: torch.Tensor
     """[N] bool: touches at least one tile."""
+    pix_bbox: torch.Tensor
+    """[N, 4] int32 inclusive pixel ranges (x0, x1, y0, y1) outside which alpha < alpha_min."""
     tile_offsets: torch.Tensor
     """[T + 1] int64: tile t owns flat_ids[tile_offsets[t]:tile_offsets[t+1]], front to back."""
     flat_ids: torch.Tensor
@@ -78,25 +80,40 @@ class Projected:
     tiles_y: int
 
 
-def project(surfels: Surfels, cam: TorchCamera, settings: RasterSettings) -> Projected:
+def ray_transforms(surfels: Surfels, cam: TorchCamera):
+    """Differentiable per-surfel camera quantities.
+
+    Returns M [N, 3, 3] ray transforms, camera-facing world normals [N, 3], centre z [N] (no grad)."""
+    N = len(surfels)
     R = quat_to_rotmat(surfels.quats)  # [N, 3, 3] columns t_u, t_v, n
-    R_cw, t_cw = cam.w2c[:3, :3], cam.w2c[:3, 3]
-    p_c = surfels.means @ R_cw.T + t_cw  # [N, 3]
-    tangents_c = torch.einsum("ij,njk->nik", R_cw, R[:, :, :2] * surfels.scales[:, None, :])  # [N, 3, 2]
-    T_cl = torch.cat([tangents_c, p_c[:, :, None]], dim=2)  # [N, 3, 3]
-    M = torch.einsum("ij,njk->nik", cam.K, T_cl)  # [N, 3, 3]
+    KR = cam.K @ cam.w2c[:3, :3]  # [3, 3]
+    Kt = cam.K @ cam.w2c[:3, 3]  # [3]
+    A = R[:, :, :2] * surfels.scales[:, None, :]  # [N, 3, 2] scaled tangents, world
+    cols = (KR @ A.permute(1, 0, 2).reshape(3, 2 * N)).reshape(3, N, 2).permute(1, 0, 2)  # [N, 3, 2]
+    centre = surfels.means @ KR.T + Kt  # [N, 3] homogeneous pixel of the centre
+    M = torch.cat([cols, centre[:, :, None]], dim=2)  # [N, 3, 3]
     n_w = R[:, :, 2]  # [N, 3]
     facing = ((n_w * (surfels.means - cam.center)).sum(-1, keepdim=True) > 0).detach()
     normals = torch.where(facing, -n_w, n_w)
-    depth = p_c[:, 2].detach()
+    return M, normals, centre[:, 2].detach()
+
+
+def project(surfels: Surfels, cam: TorchCamera, settings: RasterSettings, binner: str = "torch") -> Projected:
+    """Ray transforms + tile bins. ``binner``: 'torch' (reference) or 'cpp' (same bins, compiled)."""
+    M, normals, depth = ray_transforms(surfels, cam)
     with torch.no_grad():
-        tile_rng = _tile_ranges(M.detach(), surfels.opacities.detach(), cam, settings)
-        offsets, flat_ids, visible, tx, ty = _bin_tiles(tile_rng, depth, cam, settings.tile_size)
-    return Projected(M, normals, depth, visible, offsets, flat_ids, tx, ty)
+        if binner == "cpp":
+            from gear.render import cpp_backend
+            pix, offsets, flat_ids, visible, tx, ty = cpp_backend.bin_tiles(M.detach(), surfels.opacities.detach(),
+                                                                              depth, cam, settings)
+            return Projected(M, normals, depth, visible, pix, offsets, flat_ids, tx, ty)
+        pix = _pixel_ranges(M.detach(), surfels.opacities.detach(), cam, settings)
+        offsets, flat_ids, visible, tx, ty = _bin_tiles(pix // settings.tile_size, depth, cam, settings.tile_size)
+    return Projected(M, normals, depth, visible, pix.to(torch.int32), offsets, flat_ids, tx, ty)
 
 
-def _tile_ranges(M: torch.Tensor, opac: torch.Tensor, cam: TorchCamera, s: RasterSettings) -> torch.Tensor:
-    """[N, 4] int64 inclusive tile ranges (tx0, tx1, ty0, ty1); tx0 > tx1 marks a culled surfel.
+def _pixel_ranges(M: torch.Tensor, opac: torch.Tensor, cam: TorchCamera, s: RasterSettings) -> torch.Tensor:
+    """[N, 4] int64 inclusive pixel ranges (x0, x1, y0, y1); x0 > x1 marks a culled surfel.
 
     Exact bound: outside the box every pixel has alpha < alpha_min (disk where opacity*G3d >=
     alpha_min projected via its bounding square's corners, united with the low-pass circle)."""
@@ -125,9 +142,8 @@ def _tile_ranges(M: torch.Tensor, opac: torch.Tensor, cam: TorchCamera, s: Raste
     ok = (zc > s.near) & (opac >= s.alpha_min) & torch.isfinite(M).flatten(1).all(1)
     ok &= (p1[:, 0] >= 0) & (p0[:, 0] <= W - 1) & (p1[:, 1] >= 0) & (p0[:, 1] <= H - 1)
     ok &= (p0[:, 0] <= p1[:, 0]) & (p0[:, 1] <= p1[:, 1])
-    rng = torch.stack([p0x // ts, p1x // ts, p0y // ts, p1y // ts], dim=1)  # [N, 4]
-    rng[~ok, 0] = 1
-    rng[~ok, 1] = 0
+    rng = torch.stack([p0x, p1x, p0y, p1y], dim=1)  # [N, 4]
+    rng[~ok] = torch.tensor([ts, 0, ts, 0], device=rng.device)  # culled: empty, also after // tile_size
     return rng
 
 

@@ -1,0 +1,379 @@
+// 2DGS surfel rasterizer for CPU: forward compositing and hand-written backward.
+//
+// Mirrors gear/render/torch_backend.py exactly (the parity oracle): per tile, per pixel, walk the
+// tile's depth-sorted splat list front to back; ray-splat intersection by homogeneous plane
+// intersection (u, v, 1) ~ (x M2 - M0) x (y M2 - M1); alpha = min(alpha_max, o * exp(-rho / 2)),
+// rho = min(u^2 + v^2, lowpass * |x - c|^2); skip alpha < alpha_min; stop before T < t_min.
+// Backward walks the same list back to front (3DGS style), recovering T by division.
+// Plain C ABI (called through ctypes with tensor data pointers); threads over tiles.
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <thread>
+#include <vector>
+
+namespace {
+
+struct Params {
+  int N, D, W, H, ts, tiles_x, tiles_y, nthreads;
+  double near, alpha_min, alpha_max, t_min, lowpass;
+};
+
+template <typename T>
+struct Eval {
+  T k[3], l[3], p[3];
+  T u, v, rho3d, rho2d, rho, shrink, zs, z, dx, dy;
+  bool bad, uclamp, vclamp, use3d;
+};
+
+template <typename T>
+inline void evaluate(const T* m, T x, T y, T lowpass, T r2max, Eval<T>& e) {
+  for (int c = 0; c < 3; ++c) {
+    e.k[c] = x * m[6 + c] - m[c];
+    e.l[c] = y * m[6 + c] - m[3 + c];
+  }
+  e.p[0] = e.k[1] * e.l[2] - e.k[2] * e.l[1];
+  e.p[1] = e.k[2] * e.l[0] - e.k[0] * e.l[2];
+  e.p[2] = e.k[0] * e.l[1] - e.k[1] * e.l[0];
+  const T lim = T(1e3);
+  e.bad = std::fabs(e.p[2]) < T(1e-20);
+  if (e.bad) {
+    e.u = e.v = lim;
+    e.uclamp = e.vclamp = true;
+  } else {
+    T u = e.p[0] / e.p[2], v = e.p[1] / e.p[2];
+    e.uclamp = (u < -lim) || (u > lim);
+    e.vclamp = (v < -lim) || (v > lim);
+    e.u = std::min(std::max(u, -lim), lim);
+    e.v = std::min(std::max(v, -lim), lim);
+  }
+  e.rho3d = e.u * e.u + e.v * e.v;
+  const T zc = m[8];
+  e.dx = x - m[2] / zc;
+  e.dy = y - m[5] / zc;
+  e.rho2d = lowpass * (e.dx * e.dx + e.dy * e.dy);
+  e.use3d = e.rho3d <= e.rho2d;
+  e.rho = e.use3d ? e.rho3d : e.rho2d;
+  e.shrink = std::sqrt(r2max / std::max(e.rho3d, r2max));
+  e.zs = e.u * m[6] + e.v * m[7];
+  e.z = e.shrink * e.zs + zc;
+}
+
+template <typename F>
+void parallel_tiles(const Params& P, F&& fn) {
+  const int T = P.tiles_x * P.tiles_y;
+  std::atomic<int> next(0);
+  auto worker = [&](int tid) {
+    for (int t = next.fetch_add(1); t < T; t = next.fetch_add(1)) fn(t, tid);
+  };
+  const int nt = std::max(1, std::min(P.nthreads, T));
+  std::vector<std::thread> pool;
+  for (int i = 1; i < nt; ++i) pool.emplace_back(worker, i);
+  worker(0);
+  for (auto& th : pool) th.join();
+}
+
+// Pixel rectangle of splat i inside tile (tx, ty); false when empty.
+struct Rect {
+  int x0, x1, y0, y1;
+};
+inline bool clip(const int32_t* bb, int px0, int py0, int tw, int th, Rect& r) {
+  r.x0 = std::max(bb[0], px0);
+  r.x1 = std::min(bb[1], px0 + tw - 1);
+  r.y0 = std::max(bb[2], py0);
+  r.y1 = std::min(bb[3], py0 + th - 1);
+  return r.x0 <= r.x1 && r.y0 <= r.y1;
+}
+
+// Splat-major within a tile: splats in depth order, each visiting only its own pixels, with the
+// per-pixel compositing state in tile-local arrays (same per-pixel order as a pixel-major loop).
+template <typename T>
+void forward(const Params& P, const int64_t* offsets, const int64_t* ids, const int32_t* bbox, const T* M,
+             const T* opac, const T* vals, T* out_vals, T* out_depth, T* out_T, int32_t* n_contrib) {
+  const T r2max = T(-2.0 * std::log(P.alpha_min));
+  const T lp = T(P.lowpass), amin = T(P.alpha_min), amax = T(P.alpha_max), tmin = T(P.t_min);
+  const T near = T(P.near);
+  const int D = P.D, ts = P.ts;
+  parallel_tiles(P, [&](int t, int) {
+    const int px0 = (t % P.tiles_x) * ts, py0 = (t / P.tiles_x) * ts;
+    const int tw = std::min(ts, P.W - px0), th = std::min(ts, P.H - py0);
+    const int64_t s0 = offsets[t], cnt = offsets[t + 1] - offsets[t];
+    std::vector<T> Tr(ts * ts, T(1)), acc((size_t)ts * ts * D, T(0)), dsum(ts * ts, T(0));
+    std::vector<int32_t> last(ts * ts, 0);
+    std::vector<char> alive(ts * ts, 1);
+    int n_alive = tw * th;
+    for (int64_t j = 0; j < cnt && n_alive > 0; ++j) {
+      const int64_t i = ids[s0 + j];
+      Rect r;
+      if (!clip(bbox + 4 * i, px0, py0, tw, th, r)) continue;
+      const T* m = M + 9 * i;
+      const T o = opac[i];
+      const T* vi = vals + (int64_t)D * i;
+      for (int py = r.y0; py <= r.y1; ++py) {
+        for (int px = r.x0; px <= r.x1; ++px) {
+          const int q = (py - py0) * ts + (px - px0);
+          if (!alive[q]) continue;
+          Eval<T> e;
+          evaluate(m, T(px) + T(0.5), T(py) + T(0.5), lp, r2max, e);
+          const T a = std::min(amax, o * std::exp(T(-0.5) * e.rho));
+          if (!(a >= amin) || !(e.z > near)) continue;
+          const T test_T = Tr[q] * (T(1) - a);
+          if (test_T < tmin) {
+            alive[q] = 0;
+            --n_alive;
+            continue;
+          }
+          const T w = a * Tr[q];
+          T* aq = acc.data() + (size_t)q * D;
+          for (int d = 0; d < D; ++d) aq[d] += w * vi[d];
+          dsum[q] += w * e.z;
+          Tr[q] = test_T;
+          last[q] = int32_t(j + 1);
+        }
+      }
+    }
+    for (int ly = 0; ly < th; ++ly) {
+      for (int lx = 0; lx < tw; ++lx) {
+        const int q = ly * ts + lx;
+        const int64_t pix = (int64_t)(py0 + ly) * P.W + (px0 + lx);
+        for (int d = 0; d < D; ++d) out_vals[pix * D + d] = acc[(size_t)q * D + d];
+        out_depth[pix] = dsum[q];
+        out_T[pix] = Tr[q];
+        n_contrib[pix] = last[q];
+      }
+    }
+  });
+}
+
+// d(loss)/d(M) for one pixel-splat pair given d/d(rho) and d/d(z).
+template <typename T>
+inline void grad_geometry(const T* m, const Eval<T>& e, T x, T y, T lp, T r2max, T g_rho, T g_z, T* gm) {
+  T g_rho3d = e.use3d ? g_rho : T(0);
+  const T g_rho2d = e.use3d ? T(0) : g_rho;
+  // z = shrink * (u m6 + v m7) + m8
+  gm[6] += g_z * e.shrink * e.u;
+  gm[7] += g_z * e.shrink * e.v;
+  gm[8] += g_z;
+  T g_u = g_z * e.shrink * m[6], g_v = g_z * e.shrink * m[7];
+  if (e.rho3d > r2max) g_rho3d += g_z * e.zs * (T(-0.5) * e.shrink / e.rho3d);
+  g_u += g_rho3d * T(2) * e.u;
+  g_v += g_rho3d * T(2) * e.v;
+  if (e.uclamp) g_u = 0;
+  if (e.vclamp) g_v = 0;
+  if (!e.bad && (g_u != T(0) || g_v != T(0))) {
+    const T gp[3] = {g_u / e.p[2], g_v / e.p[2], -(g_u * e.u + g_v * e.v) / e.p[2]};
+    // p = k x l: dk = l x gp, dl = gp x k
+    const T gk[3] = {e.l[1] * gp[2] - e.l[2] * gp[1], e.l[2] * gp[0] - e.l[0] * gp[2], e.l[0] * gp[1] - e.l[1] * gp[0]};
+    const T gl[3] = {gp[1] * e.k[2] - gp[2] * e.k[1], gp[2] * e.k[0] - gp[0] * e.k[2], gp[0] * e.k[1] - gp[1] * e.k[0]};
+    for (int c = 0; c < 3; ++c) {
+      gm[c] -= gk[c];
+      gm[3 + c] -= gl[c];
+      gm[6 + c] += x * gk[c] + y * gl[c];
+    }
+  }
+  if (g_rho2d != T(0)) {
+    const T zc = m[8], cx = m[2] / zc, cy = m[5] / zc;
+    const T g_cx = -T(2) * lp * e.dx * g_rho2d, g_cy = -T(2) * lp * e.dy * g_rho2d;
+    gm[2] += g_cx / zc;
+    gm[5] += g_cy / zc;
+    gm[8] -= (g_cx * cx + g_cy * cy) / zc;
+  }
+}
+
+template <typename T>
+void backward(const Params& P, const int64_t* offsets, const int64_t* ids, const int32_t* bbox, const T* M,
+              const T* opac, const T* vals, const T* out_T, const int32_t* n_contrib, const T* g_vals,
+              const T* g_depth, const T* g_alpha, T* gM, T* g_opac, T* gV) {
+  const T r2max = T(-2.0 * std::log(P.alpha_min));
+  const T lp = T(P.lowpass), amin = T(P.alpha_min), amax = T(P.alpha_max);
+  const T near = T(P.near);
+  const int D = P.D, ts = P.ts;
+  const int64_t N = P.N;
+  parallel_tiles(P, [&](int t, int tid) {
+    T* gm_t = gM + (int64_t)tid * N * 9;
+    T* go_t = g_opac + (int64_t)tid * N;
+    T* gv_t = gV + (int64_t)tid * N * D;
+    const int px0 = (t % P.tiles_x) * ts, py0 = (t / P.tiles_x) * ts;
+    const int tw = std::min(ts, P.W - px0), th = std::min(ts, P.H - py0);
+    const int64_t s0 = offsets[t];
+    const int n = ts * ts;
+    std::vector<T> Tr(n), Tf(n), S((size_t)n * D, T(0)), Sz(n, T(0)), gC((size_t)n * D), gD(n), gA(n);
+    std::vector<int32_t> nc(n, 0);
+    int32_t jmax = 0;
+    for (int ly = 0; ly < th; ++ly) {
+      for (int lx = 0; lx < tw; ++lx) {
+        const int q = ly * ts + lx;
+        const int64_t pix = (int64_t)(py0 + ly) * P.W + (px0 + lx);
+        Tr[q] = Tf[q] = out_T[pix];
+        nc[q] = n_contrib[pix];
+        jmax = std::max(jmax, nc[q]);
+        gD[q] = g_depth[pix];
+        gA[q] = g_alpha[pix];
+        for (int d = 0; d < D; ++d) gC[(size_t)q * D + d] = g_vals[pix * D + d];
+      }
+    }
+    std::vector<T> gv(D);
+    for (int64_t j = jmax - 1; j >= 0; --j) {
+      const int64_t i = ids[s0 + j];
+      Rect r;
+      if (!clip(bbox + 4 * i, px0, py0, tw, th, r)) continue;
+      const T* m = M + 9 * i;
+      const T o = opac[i];
+      const T* vi = vals + (int64_t)D * i;
+      T gm[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+      T go = 0;
+      std::fill(gv.begin(), gv.end(), T(0));
+      bool touched = false;
+      for (int py = r.y0; py <= r.y1; ++py) {
+        for (int px = r.x0; px <= r.x1; ++px) {
+          const int q = (py - py0) * ts + (px - px0);
+          if (j >= nc[q]) continue;
+          const T x = T(px) + T(0.5), y = T(py) + T(0.5);
+          Eval<T> e;
+          evaluate(m, x, y, lp, r2max, e);
+          const T G = std::exp(T(-0.5) * e.rho);
+          const T araw = o * G;
+          const T a = std::min(amax, araw);
+          if (!(a >= amin) || !(e.z > near)) continue;
+          touched = true;
+          const T om = T(1) - a;
+          Tr[q] = Tr[q] / om;  // transmittance in front of splat i
+          const T w = a * Tr[q];
+          T* Sq = S.data() + (size_t)q * D;
+          const T* gq = gC.data() + (size_t)q * D;
+          T g_a = gA[q] * Tf[q] / om + gD[q] * (Tr[q] * e.z - Sz[q] / om);
+          for (int d = 0; d < D; ++d) {
+            gv[d] += w * gq[d];
+            g_a += gq[d] * (Tr[q] * vi[d] - Sq[d] / om);
+            Sq[d] += w * vi[d];
+          }
+          Sz[q] += w * e.z;
+          T g_rho = 0;
+          if (araw < amax) {
+            go += g_a * G;
+            g_rho = g_a * o * G * T(-0.5);
+          }
+          grad_geometry(m, e, x, y, lp, r2max, g_rho, w * gD[q], gm);
+        }
+      }
+      if (!touched) continue;
+      for (int c = 0; c < 9; ++c) gm_t[9 * i + c] += gm[c];
+      go_t[i] += go;
+      for (int d = 0; d < D; ++d) gv_t[(int64_t)D * i + d] += gv[d];
+    }
+  });
+}
+
+// Exact screen bound of each splat (mirrors project._pixel_ranges): the alpha_min disk's bounding
+// square projected through its corners, united with the low-pass circle; whole image when the
+// disk crosses the near plane. Writes bbox [N, 4] (x0, x1, y0, y1; x0 > x1 = culled) and counts
+// splats per tile into offsets[1 .. T]; returns the number of (tile, splat) pairs.
+template <typename T>
+int64_t bound(const Params& P, const T* M, const T* opac, int32_t* bbox, int64_t* offsets) {
+  const int W = P.W, H = P.H, ts = P.ts;
+  const double big_lim = double(std::max(W, H) + ts);
+  int64_t total = 0;
+  for (int64_t i = 0; i < P.N; ++i) {
+    const T* m = M + 9 * i;
+    const double zc = m[8], o = opac[i];
+    bool ok = zc > P.near && o >= P.alpha_min;
+    for (int c = 0; c < 9; ++c) ok = ok && std::isfinite(double(m[c]));
+    int32_t* bb = bbox + 4 * i;
+    bb[0] = ts;
+    bb[1] = 0;
+    bb[2] = ts;
+    bb[3] = 0;
+    if (!ok) continue;
+    const double L = std::log(std::max(o / P.alpha_min, 1.0));
+    const double r3 = std::sqrt(2.0 * L), r2 = std::sqrt(2.0 * L / P.lowpass);
+    double lo[2], hi[2];
+    const double cx = m[2] / std::max(zc, P.near), cy = m[5] / std::max(zc, P.near);
+    lo[0] = cx - r2, hi[0] = cx + r2, lo[1] = cy - r2, hi[1] = cy + r2;
+    bool behind = false;
+    for (int k = 0; k < 4; ++k) {
+      const double su = (k < 2 ? 1.0 : -1.0) * r3, sv = (k % 2 == 0 ? 1.0 : -1.0) * r3;
+      const double hz = m[6] * su + m[7] * sv + m[8];
+      if (hz <= P.near) behind = true;
+      const double hzc = std::max(hz, P.near);
+      const double hx = (m[0] * su + m[1] * sv + m[2]) / hzc, hy = (m[3] * su + m[4] * sv + m[5]) / hzc;
+      lo[0] = std::min(lo[0], hx), hi[0] = std::max(hi[0], hx);
+      lo[1] = std::min(lo[1], hy), hi[1] = std::max(hi[1], hy);
+    }
+    int p0[2], p1[2];
+    for (int a = 0; a < 2; ++a) {
+      double l = behind ? 0.0 : lo[a] - 1e-3, h = behind ? double((a == 0 ? W : H) + ts) : hi[a] + 1e-3;
+      l = std::min(std::max(l, -1.0), big_lim);
+      h = std::min(std::max(h, -1.0), big_lim);
+      p0[a] = int(std::ceil(l - 0.5));
+      p1[a] = int(std::floor(h - 0.5));
+    }
+    if (p1[0] < 0 || p0[0] > W - 1 || p1[1] < 0 || p0[1] > H - 1 || p0[0] > p1[0] || p0[1] > p1[1]) continue;
+    bb[0] = std::max(p0[0], 0), bb[1] = std::min(p1[0], W - 1);
+    bb[2] = std::max(p0[1], 0), bb[3] = std::min(p1[1], H - 1);
+    for (int ty = bb[2] / ts; ty <= bb[3] / ts; ++ty)
+      for (int tx = bb[0] / ts; tx <= bb[1] / ts; ++tx) ++offsets[1 + ty * P.tiles_x + tx];
+    total += int64_t(bb[1] / ts - bb[0] / ts + 1) * (bb[3] / ts - bb[2] / ts + 1);
+  }
+  const int64_t T_ = int64_t(P.tiles_x) * P.tiles_y;
+  for (int64_t t = 0; t < T_; ++t) offsets[t + 1] += offsets[t];
+  return total;
+}
+
+// Counting sort: splats visited in depth order append themselves to each tile they touch.
+void fill_tiles(const Params& P, const int64_t* order, const int32_t* bbox, const int64_t* offsets, int64_t* ids) {
+  const int64_t T_ = int64_t(P.tiles_x) * P.tiles_y;
+  std::vector<int64_t> cur(offsets, offsets + T_);
+  for (int64_t k = 0; k < P.N; ++k) {
+    const int64_t i = order[k];
+    const int32_t* bb = bbox + 4 * i;
+    if (bb[0] > bb[1]) continue;
+    for (int ty = bb[2] / P.ts; ty <= bb[3] / P.ts; ++ty)
+      for (int tx = bb[0] / P.ts; tx <= bb[1] / P.ts; ++tx) ids[cur[ty * P.tiles_x + tx]++] = i;
+  }
+}
+
+Params make_params(int N, int D, int W, int H, int ts, int tiles_x, int tiles_y, int nthreads, double near,
+                   double amin, double amax, double tmin, double lp) {
+  return Params{N, D, W, H, ts, tiles_x, tiles_y, nthreads, near, amin, amax, tmin, lp};
+}
+
+}  // namespace
+
+#define GEAR_FWD(NAME, T)                                                                                      \
+  extern "C" void NAME(int N, int D, int W, int H, int ts, int tiles_x, int tiles_y, int nthreads, double near, \
+                       double amin, double amax, double tmin, double lp, const int64_t* offsets,               \
+                       const int64_t* ids, const int32_t* bbox, const T* M, const T* opac, const T* vals,      \
+                       T* out_vals, T* out_depth, T* out_T, int32_t* n_contrib) {                              \
+    forward<T>(make_params(N, D, W, H, ts, tiles_x, tiles_y, nthreads, near, amin, amax, tmin, lp), offsets,   \
+               ids, bbox, M, opac, vals, out_vals, out_depth, out_T, n_contrib);                               \
+  }
+#define GEAR_BWD(NAME, T)                                                                                      \
+  extern "C" void NAME(int N, int D, int W, int H, int ts, int tiles_x, int tiles_y, int nthreads, double near, \
+                       double amin, double amax, double tmin, double lp, const int64_t* offsets,               \
+                       const int64_t* ids, const int32_t* bbox, const T* M, const T* opac, const T* vals,      \
+                       const T* out_T, const int32_t* n_contrib, const T* g_vals, const T* g_depth,            \
+                       const T* g_alpha, T* gM, T* g_opac, T* gV) {                                            \
+    backward<T>(make_params(N, D, W, H, ts, tiles_x, tiles_y, nthreads, near, amin, amax, tmin, lp), offsets,  \
+                ids, bbox, M, opac, vals, out_T, n_contrib, g_vals, g_depth, g_alpha, gM, g_opac, gV);         \
+  }
+
+#define GEAR_BOUND(NAME, T)                                                                                  \
+  extern "C" int64_t NAME(int N, int W, int H, int ts, int tiles_x, int tiles_y, double near, double amin,      \
+                          double lp, const T* M, const T* opac, int32_t* bbox, int64_t* offsets) {             \
+    return bound<T>(make_params(N, 0, W, H, ts, tiles_x, tiles_y, 1, near, amin, 0, 0, lp), M, opac, bbox,      \
+                    offsets);                                                                                  \
+  }
+GEAR_BOUND(gear_bound_f32, float)
+GEAR_BOUND(gear_bound_f64, double)
+extern "C" void gear_fill_tiles(int N, int W, int H, int ts, int tiles_x, int tiles_y, const int64_t* order,
+                                const int32_t* bbox, const int64_t* offsets, int64_t* ids) {
+  fill_tiles(make_params(N, 0, W, H, ts, tiles_x, tiles_y, 1, 0, 0, 0, 0, 0), order, bbox, offsets, ids);
+}
+GEAR_FWD(gear_raster_fwd_f32, float)
+GEAR_FWD(gear_raster_fwd_f64, double)
+GEAR_BWD(gear_raster_bwd_f32, float)
+GEAR_BWD(gear_raster_bwd_f64, double)
+
+extern "C" int gear_raster_abi_version() { return 2; }
