@@ -1,0 +1,271 @@
+"""Synthetic two-state captures of articulated objects, written in the ArtGS / GEAR format.
+
+``synthesize(name_or_obj, out_dir, SynthSettings(...))``:
+1. the object (a ``twin.procedural`` name or an ``ArticulatedObject``) is exported with
+   ``twin.export`` (the same asset path a user's twin takes) into ``out_dir/gt/asset``;
+2. per state, cameras on a sphere around the object (Fibonacci spiral over an elevation band,
+   mostly the upper hemisphere, seeded azimuth offset and jitter; radius so the object's bounding
+   sphere fills the field of view) — train and test views are drawn independently, and the two
+   states get different cameras, as in real captures;
+3. MuJoCo renders each state at its keyframe (``sim_checks.render``); optional capture noise
+   (``sim_checks.noise``) and GEAR-style region maps (``region_map``);
+4. ``gear.io.save_scene`` writes the scene, ``gear.io.gt.save_gt`` the ground truth (trans.json +
+   per-part meshes per state); ``gt/synth.json`` records settings, object provenance and timings.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from gear.io.types import Camera, Scene, StateData, Views
+from sim_checks.noise import NoiseSettings, noise_preset, noisy_view, perturb_pose, state_render_settings
+from sim_checks.render import RenderJob, RenderSettings, render_jobs
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SynthSettings:
+    """How a synthetic capture is rendered and written."""
+
+    views: int = 48
+    """Train views per state."""
+    test_views: int = 8
+    """Held-out test views per state."""
+    res: int = 256
+    """Image width = height in pixels."""
+    seed: int = 0
+    """Seeds the object (when built by name), the cameras, the region id shuffles and the noise."""
+    regions: bool = False
+    """Also write per-view region maps (mask/NNNN.npy), over-segmenting parts like SAM."""
+    noise: str | NoiseSettings = "none"
+    """'none', 'realistic' or a NoiseSettings."""
+    scale: float = 1.0
+    """Object scale when built by name (largest dimension ~ scale scene units)."""
+    material: str = "textured"
+    """Object material when built by name: 'textured' | 'plain' | 'dark'."""
+    fov_deg: float = 45.0
+    """Vertical (= horizontal) field of view of every camera, degrees."""
+    margin: float = 1.02
+    """Camera distance = margin · bounding-sphere radius / sin(fov / 2) (>= 1: never clipped)."""
+    elevation_deg: tuple[float, float] = (-15.0, 70.0)
+    """Camera elevation band above the object centre's horizontal plane, degrees."""
+    region_min_frac: float = 0.001
+    """Regions smaller than this fraction of the image are absorbed by a neighbour of the same part."""
+    specular: float | None = 0.0
+    """Material specular override for the renders (0 = Lambertian; None keeps the asset's)."""
+    overwrite: bool = False
+    """Replace an existing scene in out_dir."""
+
+
+@dataclass(frozen=True)
+class SynthResult:
+    """What ``synthesize`` wrote."""
+
+    out_dir: str
+    gt_dir: str
+    asset_mjcf: str
+    timings: dict[str, float] = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+
+def bounding_sphere(obj) -> tuple[np.ndarray, float]:
+    """Centre [3] (of the axis-aligned box over both states) and radius enclosing every vertex."""
+    pts = np.concatenate([m.vertices for s in obj.states for m in obj.posed_meshes(s)])  # [N, 3]
+    c = 0.5 * (pts.min(0) + pts.max(0))
+    return c, float(np.linalg.norm(pts - c, axis=1).max())
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """[4, 4] OpenCV c2w at ``eye`` looking at ``target`` (x right, y down, z forward)."""
+    z = target - eye
+    z = z / np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, float))
+    if np.linalg.norm(x) < 1e-6:  # looking straight along up: any horizontal right vector
+        x = np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, eye
+    return T
+
+
+def sphere_cameras(n: int, center: np.ndarray, radius: float, res: int, fov_deg: float,
+                   elevation_deg: tuple[float, float], rng: np.random.Generator) -> list[Camera]:
+    """``n`` cameras on a Fibonacci spiral (uniform area over the elevation band), seeded azimuth
+    offset and small jitter, all looking at ``center``."""
+    f = 0.5 * res / math.tan(math.radians(fov_deg) / 2)
+    s0, s1 = (math.sin(math.radians(e)) for e in elevation_deg)
+    golden = math.pi * (3.0 - math.sqrt(5.0))
+    offset = rng.uniform(0, 2 * math.pi)
+    cams = []
+    for i in range(n):
+        sz = s0 + (s1 - s0) * (i + rng.uniform(0.25, 0.75)) / n
+        az = offset + i * golden + rng.normal(0, 0.05)
+        rxy = math.sqrt(max(0.0, 1 - sz * sz))
+        eye = center + radius * np.array([rxy * math.cos(az), rxy * math.sin(az), sz])
+        cams.append(Camera(res, res, f, f, res / 2, res / 2, look_at(eye, center)))
+    return cams
+
+
+def region_map(part_ids: np.ndarray, depth: np.ndarray, cam: Camera, min_frac: float,
+               rng: np.random.Generator) -> np.ndarray:
+    """[H, W] int32 region ids (0 = background) over-segmenting parts: connected pixels of one part
+    whose surface normals (from the depth map) point to the same of 6 world axis directions — a face
+    or panel, much like SAM's fine regions. Small fragments join the nearest region of their part.
+    Ids are shuffled per view (no meaning across views, as with SAM)."""
+    from scipy import ndimage
+
+    pts = cam.backproject(depth)  # [H, W, 3] world
+    n = np.cross(np.gradient(pts, axis=1), np.gradient(pts, axis=0))  # [H, W, 3]
+    dirs = np.concatenate([np.eye(3), -np.eye(3)])  # [6, 3]
+    cls = np.argmax(n @ dirs.T, axis=-1)  # [H, W]
+    out = np.zeros(part_ids.shape, np.int32)
+    next_id, min_px = 1, max(4, int(min_frac * part_ids.size))
+    for p in np.unique(part_ids[part_ids >= 0]):
+        in_part = part_ids == p
+        labels = np.zeros(part_ids.shape, np.int32)
+        for c in range(6):
+            lab, k = ndimage.label(in_part & (cls == c))
+            sizes = np.bincount(lab.ravel(), minlength=k + 1)[1:]  # [k]
+            big = np.nonzero(sizes >= min_px)[0]
+            lut = np.zeros(k + 1, np.int32)
+            lut[big + 1] = next_id + np.arange(len(big))
+            next_id += len(big)
+            labels = np.where(lab > 0, lut[lab], labels)
+        if not labels[in_part].any():  # only fragments: the visible part is one region
+            labels[in_part] = next_id
+            next_id += 1
+        hole = in_part & (labels == 0)
+        if hole.any():
+            _, idx = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+            labels[hole] = labels[idx[0][hole], idx[1][hole]]
+        out[in_part] = labels[in_part]
+    perm = np.concatenate([[0], 1 + rng.permutation(next_id - 1)]).astype(np.int32)
+    return perm[out]
+
+
+def _object(name_or_obj, s: SynthSettings):
+    if isinstance(name_or_obj, str):
+        from twin import procedural
+
+        return procedural.make(name_or_obj, seed=s.seed, scale=s.scale, material=s.material)
+    return name_or_obj
+
+
+def _to_views(cams, results, noise: NoiseSettings, s: SynthSettings, diag: float, z_ref: float,
+              rng: np.random.Generator) -> Views:
+    """Clean renders of one split of one state -> (noisy) Views with (perturbed) written cameras."""
+    if not cams:
+        r = s.res
+        return Views((), np.zeros((0, r, r, 3), np.float32), np.zeros((0, r, r), np.float32),
+                     np.zeros((0, r, r), np.float32), np.zeros((0, r, r), np.int32) if s.regions else None)
+    rgb, alpha, depth, regions, written = [], [], [], [], []
+    for cam, r in zip(cams, results):
+        if not noise.is_clean:
+            im, a, d = noisy_view(r.rgb, r.alpha, r.depth, noise, diag, z_ref, rng)
+        else:
+            im, a, d = r.rgb, r.alpha, r.depth
+        rgb.append(im)
+        alpha.append(a)
+        depth.append(d)
+        if s.regions:
+            regions.append(region_map(r.part_ids, r.depth, cam, s.region_min_frac, rng))
+        c2w = cam.c2w
+        if noise.pose_rot_deg > 0 or noise.pose_trans > 0:
+            c2w = perturb_pose(c2w, noise.pose_rot_deg, noise.pose_trans * diag, rng)
+        written.append(Camera(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, c2w))
+    return Views(cameras=tuple(written), rgb=np.stack(rgb), alpha=np.stack(alpha), depth=np.stack(depth),
+                 regions=np.stack(regions) if s.regions else None, names=tuple(f"{i:04d}" for i in range(len(cams))))
+
+
+def gt_joints(obj) -> list:
+    """GTJoint per movable part, in part order (movable part i = child i)."""
+    from gear.io.gt import GTJoint
+
+    out = []
+    for i in range(1, len(obj.parts)):
+        j = obj.joint_of(i)
+        out.append(GTJoint(j.type, tuple(float(x) for x in j.axis), tuple(float(x) for x in j.origin),
+                           float(j.state_values["start"]), float(j.state_values["end"])))
+    return out
+
+
+def gt_meshes(obj) -> dict[str, list]:
+    """State -> [static, dynamic_1..K] plain (merged, untextured) meshes posed in that state."""
+    import trimesh
+
+    out = {}
+    for state in obj.states:
+        meshes = []
+        for m in obj.posed_meshes(state):
+            g = trimesh.Trimesh(m.vertices, m.faces, process=False)
+            g.merge_vertices(merge_tex=True, merge_norm=True)
+            meshes.append(g)
+        out[state] = meshes
+    return out
+
+
+def synthesize(name_or_obj, out_dir: str, settings: SynthSettings = SynthSettings()) -> SynthResult:
+    """Render a two-state capture of a procedural object (by name) or an ArticulatedObject into
+    ``out_dir`` (ArtGS / GEAR format + gt/). See the module docstring."""
+    from gear.io.gt import save_gt
+    from gear.io.save import save_scene
+    from twin.export import ExportSettings, export
+
+    s = settings
+    problems = [f"{k} must be >= {lo}" for k, lo in (("views", 1), ("test_views", 0), ("res", 8)) if getattr(s, k) < lo]
+    if problems:
+        raise ValueError("invalid SynthSettings:\n  - " + "\n  - ".join(problems))
+    noise = noise_preset(s.noise)
+    if os.path.exists(os.path.join(out_dir, "transforms_train_start.json")) and not s.overwrite:
+        raise FileExistsError(f"{out_dir!r} already holds a scene; pass overwrite")
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    obj = _object(name_or_obj, s)
+    obj.validate()
+    diag = obj.diagonal()
+    center, rad = bounding_sphere(obj)
+    cam_dist = s.margin * rad / math.sin(math.radians(s.fov_deg) / 2)
+    tmp = tempfile.mkdtemp(prefix="gear_synth_")
+    try:
+        asset = export(obj, os.path.join(tmp, "asset"), ExportSettings(collision="none"))
+        timings["export"] = time.perf_counter() - t0
+        rng = np.random.default_rng([s.seed, 7])
+        base = RenderSettings(specular=s.specular)
+        keys, jobs = [], []
+        for k, state in enumerate(obj.states):
+            for split, n in (("train", s.views), ("test", s.test_views)):
+                cams = sphere_cameras(n, center, cam_dist, s.res, s.fov_deg, s.elevation_deg, rng)
+                keys.append((state, split))
+                jobs.append(RenderJob(cams, state, state_render_settings(base, k, noise)))
+        results = render_jobs(asset.mjcf, jobs, [p.name for p in obj.parts])
+        views = {key: _to_views(job.cameras, res, noise, s, diag, cam_dist, rng)
+                 for key, job, res in zip(keys, jobs, results)}
+        states = [StateData(st, views[(st, "train")], views[(st, "test")]) for st in obj.states]
+        timings["render"] = time.perf_counter() - t0 - timings["export"]
+        t1 = time.perf_counter()
+        save_scene(Scene(root="", states=tuple(states)), out_dir, overwrite=s.overwrite)
+        gt_dir = save_gt(out_dir, gt_joints(obj), gt_meshes(obj), overwrite=s.overwrite)
+        shutil.copytree(os.path.dirname(asset.mjcf), os.path.join(gt_dir, "asset"))
+        timings["write"] = time.perf_counter() - t1
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    timings["total"] = time.perf_counter() - t0
+    info = {"object": obj.name, "meta": obj.meta, "parts": [p.name for p in obj.parts],
+            "joints": [{"name": j.name, "type": j.type, "child": j.child, "state_values": j.state_values}
+                       for j in obj.joints],
+            "diagonal": diag, "camera_distance": cam_dist, "center": center.tolist(),
+            "settings": {k: (asdict(v) if isinstance(v, NoiseSettings) else v) for k, v in asdict(s).items()},
+            "noise": asdict(noise), "timings": timings}
+    with open(os.path.join(gt_dir, "synth.json"), "w") as f:
+        json.dump(info, f, indent=2, default=lambda x: x.tolist() if hasattr(x, "tolist") else str(x))
+    log.info("synthesized %s into %s in %.1f s", obj.name, out_dir, timings["total"])
+    return SynthResult(out_dir, gt_dir, os.path.join(gt_dir, "asset", os.path.basename(asset.mjcf)), timings, info)

@@ -1,0 +1,70 @@
+"""Camera conventions end to end: procedural object -> twin.export -> MuJoCo render -> gear.io files
+-> load_scene -> back-projection lands on the GT mesh of that state, for every procedural object."""
+import numpy as np
+import pytest
+import trimesh
+
+from gear.io import load_scene
+from gear.io.gt import load_gt
+from sim_checks.synth import SynthSettings, synthesize
+from twin import procedural
+
+
+def backprojected_points(views, rng, n=1500):
+    """[M, 3] world points from every view's depth (pixels with depth > 0), subsampled."""
+    pts = []
+    for cam, d in zip(views.cameras, views.depth):
+        P = cam.backproject(d)  # [H, W, 3]
+        pts.append(P[d > 0])
+    pts = np.concatenate(pts)
+    return pts[rng.choice(len(pts), size=min(n, len(pts)), replace=False)]
+
+
+@pytest.mark.parametrize("name", procedural.NAMES)
+def test_backprojected_depth_lands_on_gt_mesh(name, tmp_path):
+    out = str(tmp_path / name)
+    synthesize(name, out, SynthSettings(views=8, test_views=1, res=64, seed=0))
+    scene = load_scene(out)
+    gt = load_gt(out)
+    rng = np.random.default_rng(0)
+    for s, state in enumerate(("start", "end")):
+        views = scene.state(s).train
+        assert len(views) == 8 and views.depth.shape == (8, 64, 64)
+        assert (views.depth > 0).mean() > 0.05, "object barely visible"
+        mesh = trimesh.load(gt.mesh_path(state, "whole"), force="mesh")
+        diag = float(np.linalg.norm(mesh.bounds[1] - mesh.bounds[0]))
+        pts = backprojected_points(views, rng)
+        _, dist, _ = trimesh.proximity.closest_point(mesh, pts)
+        assert dist.mean() < 0.005 * diag, f"{name}/{state}: mean distance {dist.mean() / diag:.4%} of diagonal"
+        # and the other state's mesh is measurably worse (the test can fail: states are not mixed up)
+        other = trimesh.load(gt.mesh_path(("end", "start")[s], "whole"), force="mesh")
+        _, d_other, _ = trimesh.proximity.closest_point(other, pts)
+        assert d_other.mean() > dist.mean()
+
+
+def test_depth_is_z_depth_not_ray_length(tmp_path):
+    """A wall seen head-on has constant z-depth across the image (ray length would grow to the corners)."""
+    from sim_checks.render import render_asset
+    from sim_checks.synth import look_at
+    from gear.io.types import Camera
+    from twin.export import ExportSettings, export
+
+    obj = procedural.make("washer", seed=0)  # closed front panel: a flat wall facing -y
+    asset = export(obj, str(tmp_path / "asset"), ExportSettings(collision="none"))
+    v = obj.parts[0].mesh.vertices
+    hi = v.max(0)
+    front = v[np.abs(v[:, 0]) > 0.99 * np.abs(v[:, 0]).max(), 1].min()  # side panels' front edge = front wall
+    eye = np.array([0.0, front - 0.25 * obj.diagonal(), 0.8 * hi[2]])  # close: the view sees only the panel top
+    target = eye + np.array([0.0, 1.0, 0.0])
+    cam = Camera(64, 64, 40.0, 40.0, 32.0, 32.0, look_at(eye, target))
+    r = render_asset(asset.mjcf, [cam], "start", [p.name for p in obj.parts])[0]
+    wall = (r.part_ids == 0) & (r.depth > 0)
+    z = r.depth[wall]
+    expected = front - eye[1]
+    assert wall.mean() > 0.3
+    near_wall = np.abs(z - expected) < 1e-4 * obj.diagonal()  # exactly on the wall plane (not knob / porthole)
+    assert near_wall.mean() > 0.5
+    # ray length to the wall's corner pixels would exceed z by > 10% with this 77° field of view
+    u, v = np.meshgrid(np.arange(64) + 0.5, np.arange(64) + 0.5)
+    ray_factor = np.sqrt(1 + ((u - 32) / 40) ** 2 + ((v - 32) / 40) ** 2)[wall][near_wall]
+    assert ray_factor.max() > 1.1
