@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -95,8 +96,18 @@ def _values_from_source(files, result, joints, q):
     return q
 
 
+def source_result(files) -> str | None:
+    """The result folder the asset was exported from, when its export report records one that exists."""
+    d = ((files.export_report or {}).get("meta") or {}).get("result_dir")
+    return d if d and os.path.isfile(os.path.join(d, "result.json")) else None
+
+
 def reference_motion(files, result, joints, q, messages: list[str]) -> tuple[str, dict]:
-    """(label, {link: [4, 4] motion start -> end}) from the result, else the export report, else the MJCF."""
+    """(label, {link: [4, 4] motion start -> end}) from the result (given, or recorded by the export), else
+    the export report's joint table, else the MJCF."""
+    if result is None and source_result(files):
+        result = source_result(files)
+        messages.append(f"reference motion: the result the asset was exported from ({result})")
     if result is not None:
         return _result_motion(files, result, joints, messages)
     rep = (files.export_report or {}).get("joints")
@@ -125,7 +136,7 @@ def _result_motion(files, result, joints, messages) -> tuple[str, dict]:
         label = f"result:{os.fspath(result)}"
         result = load_result(os.fspath(result))
     W = files.world_from_capture
-    link_of = result_link_names(result, [j.child for j in joints], files.export_report)
+    link_of = result_link_names(result, [j.child for j in joints])
     out = {}
     for jr in result.joints:
         T = W @ np.asarray(jr.transform, float) @ inv(W)  # canonical -> other state, asset frame
@@ -138,13 +149,18 @@ def _result_motion(files, result, joints, messages) -> tuple[str, dict]:
     return label, out
 
 
-def result_link_names(result, links, export_report) -> dict[int, str]:
-    """Result part index -> asset link name: the exported part names (export_report 'parts' in result
-    part order when it lists them all), else the result's own part names when they are links."""
-    names = list((export_report or {}).get("result_parts", []))
-    if len(names) == len(result.parts):
-        return {i: n for i, n in enumerate(names) if n in links}
-    return {p.index: p.name for p in result.parts if p.name in links}
+def result_link_names(result, links) -> dict[int, str]:
+    """Result part index -> asset link name, as twin.from_result names links: the part's name with
+    characters outside [A-Za-z0-9_] replaced (prefixed 'p_' when it starts with a digit), else 'part_{k}'."""
+    out = {}
+    for k, p in enumerate(result.parts):
+        safe = re.sub(r"[^A-Za-z0-9_]", "_", p.name)
+        safe = safe if safe and not safe[0].isdigit() else f"p_{safe}"
+        for cand in (p.name, safe, f"part_{k}"):
+            if cand in links:
+                out[k] = cand
+                break
+    return out
 
 
 def loader_motions(setup: Setup, loaded, settings) -> dict[str, dict]:

@@ -243,19 +243,21 @@ def simulate(model, q_start: dict[str, float], seconds: float, targets=None, *, 
     if targets is None:
         model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
     lo, hi, vmax, finite = np.full(len(js), np.inf), np.full(len(js), -np.inf), np.zeros(len(js)), True
-    for _ in range(int(seconds / model.opt.timestep)):
-        if targets is not None:
-            servo_step(model, data, targets(data.time), kp, feedforward)
-        else:
-            mujoco.mj_step(model, data)
-        q, v = data.qpos[adr] - model.qpos0[adr], data.qvel[dadr]
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-            finite = False
-            break
-        lo, hi, vmax = np.minimum(lo, q), np.maximum(hi, q), np.maximum(vmax, np.abs(v))
+    with capture_fds() as out:  # MuJoCo prints its runtime warnings too
+        for _ in range(int(seconds / model.opt.timestep)):
+            if targets is not None:
+                servo_step(model, data, targets(data.time), kp, feedforward)
+            else:
+                mujoco.mj_step(model, data)
+            q, v = data.qpos[adr] - model.qpos0[adr], data.qvel[dadr]
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+                finite = False
+                break
+            lo, hi, vmax = np.minimum(lo, q), np.maximum(hi, q), np.maximum(vmax, np.abs(v))
     names = [model.joint(j).name for j in js]
+    printed = list(dict.fromkeys(ln.strip() for ln in out.text.splitlines() if ln.strip()))
     return Run(finite, dict(zip(names, vmax.tolist())), dict(zip(names, lo.tolist())), dict(zip(names, hi.tolist())),
-               tuple(warning_text(data)))
+               tuple(warning_text(data) + printed))
 
 
 def contacts(model, data, skip: set | None = None) -> tuple[float, str, int]:

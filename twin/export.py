@@ -78,6 +78,9 @@ class ExportSettings:
     """Rotor inertia per child mass × size² (revolute) or per mass (prismatic)."""
     effort: float = 20.0
     """URDF effort limit per child mass × g × size (revolute) or per mass × g (prismatic)."""
+    limit_timeconst: float = 0.02
+    """MuJoCo joint-limit softness (solreflimit time constant, s) for a part of size 1; scaled by
+    sqrt(size) so the relative limit overshoot under gravity is the same at every size."""
     velocity: float = 3.0
     """URDF velocity limit: rad/s (revolute) or object diagonals / s (prismatic)."""
     limit_margin: float = 0.0
@@ -142,6 +145,8 @@ class JointAsset:
     effort: float
     velocity: float
     state_values: dict
+    limit_timeconst: float = 0.02
+    """MuJoCo solreflimit time constant (s)."""
 
 
 @dataclass(frozen=True)
@@ -181,7 +186,7 @@ def export(obj: ArticulatedObject, out_dir: str, settings: ExportSettings = Expo
     write_scene(layout, paths.scene_xml, os.path.basename(paths.mjcf))
     write_readme(obj, layout, settings, report, paths.readme)
     with open(os.path.join(out_dir, "export_report.json"), "w") as f:
-        json.dump(_jsonable({"settings": asdict(settings), **report}), f, indent=2)
+        json.dump(_jsonable({"settings": asdict(settings), "meta": dict(obj.meta or {}), **report}), f, indent=2)
     if report["degraded"]:
         log.warning("export of %s degraded: %s", layout.name, "; ".join(report["degraded"]))
     return paths
@@ -278,7 +283,8 @@ def _joint_asset(obj, j, mass: float, size: float, diag: float, report) -> Joint
     return JointAsset(j.name, j.type, obj.parts[j.parent].name, obj.parts[j.child].name,
                       np.asarray(j.axis, np.float64) / np.linalg.norm(j.axis), (lo, hi),
                       s.damping * k2, s.frictionloss * k1, s.armature * k2, s.effort * k1, vel,
-                      {k: float(v) for k, v in j.state_values.items()})
+                      {k: float(v) for k, v in j.state_values.items()},
+                      max(0.004, s.limit_timeconst * float(np.sqrt(size))))
 
 
 def build_layout(obj: ArticulatedObject, assets: str, settings: ExportSettings) -> tuple[AssetLayout, dict]:

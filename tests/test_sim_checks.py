@@ -1,0 +1,240 @@
+"""sim_checks.validate on procedural objects exported straight from their GT model (must pass tightly) and
+on broken assets (must fail for the right reason). Captures are synthesized at 8 views, 64 px."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+from lxml import etree
+
+from sim_checks import CheckSettings, validate
+
+TIGHT = CheckSettings(rot_tol_deg=0.01, trans_tol=1e-4, iou_min=0.98, depth_tol=0.005, images_per_state=2)
+"""The issue's bounds for GT-exported assets: 0.01 deg / 1e-4 of the diagonal, IoU 0.98, depth 0.5 %."""
+FAST = dataclasses.replace(TIGHT, sim_seconds=2.0)
+"""For the broken-asset tests (the physics runs are not what they test)."""
+DEFAULT_OBJECTS = ("cabinet_door", "drawer")
+ALL_OBJECTS = ("cabinet_door", "drawer", "laptop", "fridge", "oven", "washer", "table_drawers", "storage_multi",
+               "drawers_flush", "box_flip")
+
+
+def synth_capture(name: str, root) -> str:
+    from sim_checks.synth import SynthSettings, synthesize
+
+    out = os.path.join(root, f"obs_{name}")
+    synthesize(name, out, SynthSettings(views=8, test_views=1, res=64, seed=0))
+    return out
+
+
+def export_gt(obj, out: str) -> str:
+    from twin.export import ExportSettings, export
+
+    export(obj, out, ExportSettings(collision="convex_hull"))
+    return out
+
+
+@pytest.fixture(scope="module")
+def cabinet(tmp_path_factory):
+    from twin.procedural import make
+
+    root = tmp_path_factory.mktemp("cabinet")
+    obj = make("cabinet_door")
+    return obj, synth_capture("cabinet_door", root), export_gt(obj, os.path.join(root, "asset")), root
+
+
+def _edit(src: str, dst: str, mjcf=None, urdf=None) -> str:
+    """Copy an asset folder and apply element edits to its MJCF / URDF (lxml root -> None)."""
+    shutil.copytree(src, dst)
+    for fname, fn in (("asset.xml", mjcf), ("asset.urdf", urdf)):
+        if fn is not None:
+            tree = etree.parse(os.path.join(dst, fname))
+            fn(tree.getroot())
+            tree.write(os.path.join(dst, fname))
+    return dst
+
+
+def _rotate(v: np.ndarray, deg: float) -> np.ndarray:
+    """Rotate unit vector v by ``deg`` about an axis perpendicular to it."""
+    v = np.asarray(v, float)
+    perp = np.cross(v, [1.0, 0, 0]) if abs(v[0]) < 0.9 else np.cross(v, [0, 1.0, 0])
+    perp /= np.linalg.norm(perp)
+    t = np.radians(deg)
+    return v * np.cos(t) + np.cross(perp, v) * np.sin(t)
+
+
+def _gt_result(obj, out: str) -> str:
+    """An ArticulationResult holding the GT model's own motion (the 'reconstruction' of a GT export)."""
+    from gear.io.result import ArticulationResult, JointResult, PartResult, save_result
+
+    joints = tuple(JointResult(j.child, j.type, tuple(j.axis), tuple(j.origin), dict(j.state_values),
+                               tuple(map(tuple, j.transform(j.state_values["end"]) @ np.linalg.inv(
+                                   j.transform(j.state_values["start"])))))
+                   for j in obj.joints)
+    parts = tuple(PartResult(i, p.name) for i, p in enumerate(obj.parts))
+    save_result(ArticulationResult("start", parts, joints), out)
+    return out
+
+
+def _failed(report) -> set[str]:
+    return {c.name for c in report.failures}
+
+
+def _assert_gt_pass(report):
+    assert report.passed, report.summary()
+    kin = [c for c in report.checks if c.group in ("kinematics", "agreement") and c.value is not None]
+    assert len(kin) >= 16  # 3 loaders x qpos + 2 servo, rot + trans, and the agreement rows
+    for c in kin:
+        assert c.value <= (0.01 if c.unit == "deg" else 1e-4), c
+    for st in ("start", "end"):
+        assert report.get(f"{st}/iou").value >= 0.98
+        assert report.get(f"{st}/depth").value <= 0.005
+        assert len(report.per_view[st]) == 9
+
+
+def test_gt_export_passes_and_writes_report(cabinet, tmp_path):
+    obj, obs, asset, _ = cabinet
+    out = str(tmp_path / "check")
+    report = validate(asset, obs, TIGHT, out_dir=out)
+    _assert_gt_pass(report)
+    assert report.reference.startswith("export_report.json")
+    assert abs(report.diagonal - obj.diagonal()) < 0.02 * obj.diagonal()  # hull + visual boxes ~ the mesh's
+    saved = json.load(open(os.path.join(out, "report.json")))
+    assert saved["passed"] is True and len(saved["checks"]) == len(report.checks)
+    assert len(report.images) == 4 and all(os.path.isfile(os.path.join(out, p)) for p in report.images)
+    from PIL import Image
+
+    w, h = Image.open(os.path.join(out, report.images[0])).size
+    assert (w, h) == (3 * 64 + 2, 64)  # observed | simulated | error
+    from sim_checks import html_section
+
+    assert "PASS" in html_section(report, out) and report.images[0] in html_section(report, out)
+
+
+def test_drawer_gt_export_passes(tmp_path):
+    from twin.procedural import make
+
+    obs = synth_capture("drawer", tmp_path)
+    _assert_gt_pass(validate(export_gt(make("drawer"), str(tmp_path / "asset")), obs, TIGHT))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ALL_OBJECTS)
+def test_every_procedural_gt_export_passes(name, tmp_path):
+    from twin.procedural import make
+
+    obs = synth_capture(name, tmp_path)
+    _assert_gt_pass(validate(export_gt(make(name), str(tmp_path / "asset")), obs, TIGHT))
+
+
+def test_axis_rotated_5deg_fails(cabinet, tmp_path):
+    _, obs, asset, _ = cabinet
+
+    def mj(r):
+        j = r.find(".//joint")
+        j.set("axis", " ".join(map(str, _rotate(np.array(j.get("axis").split(), float), 5.0))))
+
+    def ur(r):
+        a = r.find(".//joint/axis")
+        a.set("xyz", " ".join(map(str, _rotate(np.array(a.get("xyz").split(), float), 5.0))))
+
+    report = validate(_edit(asset, str(tmp_path / "a"), mj, ur), obs, FAST)
+    failed = _failed(report)
+    for loader in ("mujoco-mjcf/qpos", "mujoco-urdf/qpos", "pybullet-urdf/qpos", "mujoco-mjcf/servo",
+                   "pybullet-urdf/servo"):
+        assert f"{loader}/rot" in failed
+        assert report.get(f"{loader}/rot").value > 4.0  # a 5 deg tilt over a ~87 deg swing: ~6.9 deg
+    assert not any(c.group in ("load", "agreement") for c in report.failures)  # both files agree: wrong together
+    assert "end/depth-parts" in failed and "start/iou" not in failed and "start/depth" not in failed
+
+
+def test_limit_short_of_observed_state_fails(cabinet, tmp_path):
+    obj, obs, asset, _ = cabinet
+    end = obj.joints[0].state_values["end"]
+
+    def mj(r):
+        r.find(".//joint").set("range", f"0 {0.7 * end}")
+
+    def ur(r):
+        r.find(".//joint/limit").set("upper", str(0.7 * end))
+
+    report = validate(_edit(asset, str(tmp_path / "l"), mj, ur), obs, FAST)
+    lim = report.get("limits/door_hinge")
+    assert not lim.passed and "end value" in lim.detail and "MJCF" in lim.detail and "URDF" in lim.detail
+    failed = _failed(report)
+    assert {"mujoco-mjcf/servo/rot", "pybullet-urdf/servo/rot"} <= failed  # the servos stop at the limit
+    assert report.get("mujoco-mjcf/servo/rot").value > 10.0
+    assert not {"mujoco-mjcf/qpos/rot", "pybullet-urdf/qpos/rot", "end/iou"} & failed  # set qpos ignores limits
+
+
+def test_pivot_shifted_5pct_fails(cabinet, tmp_path):
+    obj, obs, _, _ = cabinet
+    j = obj.joints[0]
+    side = np.cross(j.axis, _rotate(j.axis, 90.0))
+    moved = dataclasses.replace(j, origin=np.asarray(j.origin) + 0.05 * obj.diagonal() * side / np.linalg.norm(side))
+    bad = export_gt(dataclasses.replace(obj, joints=(moved,)), str(tmp_path / "p"))
+    report = validate(bad, obs, FAST, result=_gt_result(obj, str(tmp_path / "result")))
+    assert report.reference.startswith("result:")
+    failed = _failed(report)
+    assert {"mujoco-mjcf/qpos/trans", "pybullet-urdf/qpos/trans", "mujoco-mjcf/servo/trans"} <= failed
+    assert "mujoco-mjcf/qpos/rot" not in failed  # a pivot shift keeps the rotation
+    assert report.get("mujoco-mjcf/qpos/trans").value > 0.03
+    assert {"end/iou", "end/depth-parts"} <= failed and "start/iou" not in failed
+
+
+def test_missing_mesh_fails(cabinet, tmp_path):
+    _, obs, asset, _ = cabinet
+    bad = _edit(asset, str(tmp_path / "m"))
+    os.remove(os.path.join(bad, "assets", "door_visual.obj"))
+    report = validate(bad, obs, FAST)
+    assert not report.passed
+    for loader in ("mujoco-mjcf", "pybullet-urdf"):
+        c = report.get(loader)
+        assert not c.passed and "door_visual.obj" in c.detail
+    assert not report.get("render").passed  # nothing to render without the MJCF
+    assert any("door_visual.obj" in m for m in report.messages)
+
+
+def test_gt_result_reference_passes(cabinet):
+    obj, obs, asset, root = cabinet
+    report = validate(asset, None, TIGHT, result=_gt_result(obj, str(root / "gt_result")))
+    assert report.reference.startswith("result:")
+    assert all(c.passed for c in report.checks if c.group in ("kinematics", "agreement", "load", "physics"))
+    assert not report.passed and _failed(report) == {"capture"}  # no capture given: that is a failure
+
+
+def test_unstable_joint_fails_physics(cabinet, tmp_path):
+    _, _, asset, _ = cabinet
+
+    def mj(r):  # a stiff spring pulling far outside the range: explicit integration blows up
+        r.find(".//joint").attrib.update({"stiffness": "1e9", "springref": "3"})
+
+    report = validate(_edit(asset, str(tmp_path / "s"), mj), None, FAST)
+    failed = _failed(report)
+    assert {"mujoco/free/finite", "mujoco/free/speed", "mujoco/free/limits"} <= failed
+    assert "BADQACC" in report.get("mujoco/free/finite").detail
+    assert "pybullet/free/speed" not in failed  # the URDF has no such spring
+
+
+def test_cli_check_exit_codes(cabinet, tmp_path):
+    from typer.testing import CliRunner
+
+    from gear.cli import app
+
+    _, obs, asset, _ = cabinet
+    runner = CliRunner()
+    sets = ["--set", "check.sim_seconds=1", "--set", "check.views=test", "--set", "check.iou_min=0.98"]
+    ok = runner.invoke(app, ["check", os.path.join(asset, "asset.urdf"), "--observed", obs, "-o", str(tmp_path / "ok"), *sets])
+    assert ok.exit_code == 0, ok.output
+    assert "PASS" in ok.output and os.path.isfile(tmp_path / "ok" / "report.json")
+    assert os.path.isfile(tmp_path / "ok" / "check.html")
+    bad = _edit(asset, str(tmp_path / "b"), lambda r: r.find(".//joint").set("range", "0 0.5"))
+    res = runner.invoke(app, ["check", bad, "--observed", obs, "-o", str(tmp_path / "bad"), *sets])
+    assert res.exit_code == 1 and "FAIL" in res.output
+    saved = json.load(open(tmp_path / "bad" / "report.json"))
+    assert any(f.startswith("kinematics:limits/door_hinge") for f in saved["failures"])
+    assert runner.invoke(app, ["check", str(tmp_path / "nothing.urdf")]).exit_code == 2
+    assert runner.invoke(app, ["check", bad, "--set", "check.no_such_field=1"]).exit_code == 2
