@@ -143,6 +143,8 @@ def _mujoco_step(path: str, obj, seconds: float = 10.0):
         lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
         span = hi - lo
         worst = max(worst, float(np.max(np.maximum(lo - data.qpos, data.qpos - hi) / span)))
+    warned = {mujoco.mjtWarning(i).name: data.warning[i].number for i in range(len(data.warning)) if data.warning[i].number}
+    assert not warned, f"MuJoCo warnings while stepping {path}: {warned}"
     return worst
 
 
@@ -214,3 +216,30 @@ def test_scene_renders_textured_part_colours(exported):
     mask = np.isin(seg, door_geoms)
     assert mask.sum() > 500
     assert rgb[mask].std(axis=0).mean() > 5.0  # textured, not one flat colour
+
+
+@pytest.mark.parametrize("name,scale", [("laptop", 0.1), ("oven", 4.0), ("box_flip", 0.1)])
+def test_scale_free_defaults_simulate_at_any_size(tmp_path, name, scale):
+    """Damping / armature / friction scale with mass and size: a 10 cm and a 4 m object both export,
+    load and simulate within limits in MuJoCo and PyBullet."""
+    import pybullet as pb
+
+    obj = procedural.make(name, seed=2, scale=scale)
+    paths = export(obj, str(tmp_path / name), FAST)
+    assert _mujoco_step(paths.scene_xml, obj) < 0.02
+    # MuJoCo's URDF importer cannot carry per-joint limit softness (solreflimit): default 0.02 s
+    assert _mujoco_step(paths.urdf, obj) < 0.05
+    cid = pb.connect(pb.DIRECT)
+    try:
+        body = pb.loadURDF(paths.urdf, useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+        pb.setGravity(0, 0, -9.81, physicsClientId=cid)
+        for i, j in enumerate(obj.joints):
+            pb.resetJointState(body, i, j.state_values["start"], physicsClientId=cid)
+        for _ in range(2400):
+            pb.stepSimulation(physicsClientId=cid)
+        for i, j in enumerate(obj.joints):
+            q = pb.getJointState(body, i, physicsClientId=cid)[0]
+            lo, hi = j.limits
+            assert np.isfinite(q) and lo - 0.02 * (hi - lo) <= q <= hi + 0.02 * (hi - lo)
+    finally:
+        pb.disconnect(cid)

@@ -54,7 +54,7 @@ def _joint(body: etree._Element, ja: "JointAsset") -> None:
     etree.SubElement(body, "joint", name=ja.name, type="hinge" if ja.type == "revolute" else "slide",
                      pos="0 0 0", axis=_v(ja.axis), limited="true", range=_v(ja.limits),
                      damping=f"{ja.damping:.9g}", frictionloss=f"{ja.frictionloss:.9g}",
-                     armature=f"{ja.armature:.9g}", actuatorfrcrange=f"{-ja.effort:.9g} {ja.effort:.9g}",
+                     armature=f"{ja.armature:.9g}", solreflimit=f"{ja.limit_timeconst:.6g} 1", actuatorfrcrange=f"{-ja.effort:.9g} {ja.effort:.9g}",
                      actuatorfrclimited="true")
 
 
