@@ -85,6 +85,9 @@ def _state_rows(state: str, views: list[dict], names: list[str], diag: float, se
     rows = [bound("observed", f"{state}/iou", float(ious.mean()), settings.iou_min, ">=", "IoU",
                   f"{len(views)} views; worst {names[w]}: {ious[w]:.4f}")]
     ok = np.isfinite(maes)
+    if not ok.any() and not any(v["depth_pixels"] for v in views) and not any(v["part_depth_mae"] for v in views):
+        log.warning("%s: the capture has no depth where the asset renders; depth not compared", state)
+        return rows + [flag("observed", f"{state}/depth", True, "the capture has no depth measurements: not compared")]
     mean_mae = float(maes[ok].mean()) if ok.any() else float("nan")
     wd = int(np.nanargmax(np.where(ok, maes, -1)))
     rows.append(bound("observed", f"{state}/depth", mean_mae / diag, settings.depth_tol, unit="rel",

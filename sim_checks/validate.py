@@ -130,7 +130,7 @@ class Loaded:
     messages: list
 
 
-def load_all(files: AssetFiles, checks: list[Check]) -> Loaded:
+def load_all(files: AssetFiles, checks: list[Check], pybullet_timestep: float = 1.0 / 240.0) -> Loaded:
     """Stage 1: every loader, each a pass/fail row carrying the loader's text."""
     from sim_checks import mujoco as mj
     from sim_checks import pybullet as pb
@@ -145,7 +145,7 @@ def load_all(files: AssetFiles, checks: list[Check]) -> Loaded:
         models[label] = res.model
         checks.append(flag("load", label, res.model is not None and not res.messages, "; ".join(res.messages)))
         msgs += res.messages
-    sess = pb.connect_and_load(files.urdf) if os.path.isfile(files.urdf) else None
+    sess = pb.connect_and_load(files.urdf, pybullet_timestep) if os.path.isfile(files.urdf) else None
     text = list(sess.messages) if sess else [f"no such file: {files.urdf}"]
     ok = sess is not None and sess.body >= 0
     checks.append(flag("load", "pybullet-urdf", ok and not text, "; ".join(text)))
@@ -174,7 +174,7 @@ def validate(asset, obj_dir: str | None = None, settings: CheckSettings = CheckS
     timings: dict[str, float] = {}
     checks: list[Check] = []
     files = resolve_asset(asset)
-    loaded = load_all(files, checks)
+    loaded = load_all(files, checks, settings.pybullet_timestep)
     messages = list(loaded.messages)
     timings["load"] = time.perf_counter() - t0
     setup = kinematics.setup(files, loaded, result, checks, messages)

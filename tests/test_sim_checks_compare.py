@@ -1,0 +1,104 @@
+"""Pure parts of sim_checks: motion errors, kinematic chains, silhouettes, depth, schedules, reports."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from sim_checks.compare import (RefJoint, chain_motions, depth_mae, inv, motion_error, pose, rotation_angle_deg,
+                                screw, silhouette_iou)
+from sim_checks.report import CheckReport, bound, flag, save_report
+
+
+def _rot(axis, deg):
+    return screw("revolute", np.asarray(axis, float), np.zeros(3), np.radians(deg))
+
+
+@pytest.mark.parametrize("deg", [0.001, 1.0, 45.0, 179.9, 180.0])
+def test_rotation_angle_is_exact(deg):
+    assert rotation_angle_deg(_rot([1, 2, 3] / np.linalg.norm([1, 2, 3]), deg)) == pytest.approx(deg, abs=1e-7)
+
+
+def test_motion_error_rotation_and_centre_translation():
+    M_ref = screw("revolute", np.array([0, 0, 1.0]), np.array([1.0, 0, 0]), 0.7)
+    assert motion_error(M_ref, M_ref, np.array([0.3, 0.2, 0.1])) == pytest.approx((0.0, 0.0), abs=1e-12)
+    shift = np.eye(4)
+    shift[:3, 3] = [0, 0.1, 0]
+    r, t = motion_error(shift @ M_ref, M_ref, np.array([0.3, 0.2, 0.1]))
+    assert r == pytest.approx(0.0, abs=1e-9) and t == pytest.approx(0.1, abs=1e-12)
+    # a 1 deg error about the part centre itself moves the centre by nothing
+    c = np.array([0.5, -0.2, 0.3])
+    p = M_ref[:3, :3] @ c + M_ref[:3, 3]
+    E = screw("revolute", np.array([0, 1.0, 0]), p, np.radians(1.0))
+    r, t = motion_error(E @ M_ref, M_ref, c)
+    assert r == pytest.approx(1.0, abs=1e-9) and t == pytest.approx(0.0, abs=1e-12)
+
+
+def test_pose_from_quaternion_matches_rotation():
+    q = np.array([np.cos(0.3), 0, 0, np.sin(0.3)])  # 0.6 rad about z
+    T = pose([1, 2, 3], q)
+    assert np.allclose(T[:3, :3], _rot([0, 0, 1], np.degrees(0.6))[:3, :3]) and np.allclose(T[:3, 3], [1, 2, 3])
+    assert np.allclose(inv(T) @ T, np.eye(4))
+
+
+@pytest.mark.parametrize("name", ["fridge", "table_drawers"])
+def test_chain_motions_match_model_part_transforms(name):
+    from twin.procedural import make
+
+    obj = make(name)
+    joints = [RefJoint(j.name, j.type, obj.parts[j.parent].name, obj.parts[j.child].name, j.axis, j.origin)
+              for j in obj.joints]
+    for state in obj.states:
+        got = chain_motions(joints, obj.qpos(state))
+        want = obj.part_transforms(state)
+        for i, part in enumerate(obj.parts[1:], start=1):
+            assert np.allclose(got[part.name], want[i], atol=1e-12)
+
+
+def test_silhouette_iou_and_depth_error():
+    a = np.zeros((10, 10))
+    b = np.zeros((10, 10))
+    a[:, :6] = 1
+    b[:, 3:9] = 1  # overlap 3 columns, union 9
+    assert silhouette_iou(a, b) == pytest.approx(3 / 9)
+    assert silhouette_iou(np.zeros((4, 4)), np.zeros((4, 4))) == 1.0
+    d_obs = np.where(a > 0, 2.0, 0.0)
+    d_sim = np.where(b > 0, 2.5, 0.0)
+    mae, n = depth_mae(d_obs, d_sim, b)
+    assert n == 30 and mae == pytest.approx(0.5)
+    assert np.isnan(depth_mae(d_obs, np.zeros_like(d_sim), np.zeros_like(b))[0])
+
+
+def test_resize_obs_averages_measured_depth_only():
+    from sim_checks.observed import resize_obs
+
+    depth = np.zeros((4, 4), np.float32)
+    depth[:2, :2] = [[1.0, 3.0], [0.0, 2.0]]  # one hole in the top-left block
+    rgb = np.zeros((4, 4, 3), np.float32)
+    _, a, d = resize_obs(rgb, (depth > 0).astype(np.float32), depth, 2, 2)
+    assert d[0, 0] == pytest.approx(2.0) and d[1, 1] == 0.0 and a[0, 0] == pytest.approx(0.75)
+
+
+def test_random_schedule_is_seeded_and_inside_limits():
+    from sim_checks.physics import random_schedule
+
+    lim = {"a": (0.0, 1.5), "b": (-0.2, 0.3)}
+    f, g = random_schedule(["a", "b"], lim, 10.0, 1.0, seed=3), random_schedule(["a", "b"], lim, 10.0, 1.0, seed=3)
+    ts = np.linspace(0, 10, 101)
+    vals = np.array([[f(t)[k] for k in "ab"] for t in ts])
+    assert np.array_equal(vals, np.array([[g(t)[k] for k in "ab"] for t in ts]))
+    assert np.all(vals[:, 0] >= 0) and np.all(vals[:, 0] <= 1.5) and np.all(vals[:, 1] >= -0.2) and np.all(vals[:, 1] <= 0.3)
+    assert np.ptp(vals[:, 0]) > 0.5  # it really moves
+
+
+def test_report_verdicts_and_json(tmp_path):
+    rows = (flag("load", "x", True), bound("kinematics", "r", 0.5, 1.0, unit="deg"),
+            bound("observed", "iou", float("nan"), 0.9, ">="), bound("observed", "iou2", 0.95, 0.9, ">="))
+    rep = CheckReport("a.urdf", "obs", "mjcf", 1.0, rows)
+    assert not rep.passed and [c.name for c in rep.failures] == ["iou"]  # NaN never passes
+    assert "FAIL observed:iou" in rep.summary()
+    d = json.load(open(save_report(rep, str(tmp_path))))
+    assert d["passed"] is False and d["checks"][2]["value"] == "nan"
+    assert CheckReport("a", "", "mjcf", 1.0, (rows[0], rows[3])).passed
+    assert not CheckReport("a", "", "mjcf", 1.0, ()).passed  # no checks run is not a pass
