@@ -11,6 +11,7 @@ joint's limits span both; parts keep a clearance gap and never interpenetrate in
 from __future__ import annotations
 
 import inspect
+import zlib
 
 import numpy as np
 
@@ -102,7 +103,7 @@ class _Builder:
 
     def build(self, seed: int, params: dict) -> ArticulatedObject:
         n = len(self.solids)
-        hue0 = self.rng.uniform(0, 1)
+        hue0 = self.rng.uniform(0, 1) + zlib.crc32(self.name.encode()) / 2 ** 32  # objects differ at equal seeds
         parts = []
         for i, (pname, solids) in enumerate(self.solids):
             img = part_texture(self.rng, i, n, self.material, hue_offset=hue0)

@@ -1,2 +1,97 @@
-"""`gear-twin synth` (commands register on gear.cli._app.app)."""
-from gear.cli._app import app  # noqa: F401
+"""`gear-twin synth NAME -o DIR`: render a procedural articulated object into a two-state capture
+(ArtGS / GEAR format + gt/), and `gear-twin synth --list`: the objects and their joints."""
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import typer
+
+from gear.cli._app import app
+
+
+def joint_summary(obj) -> str:
+    """Compact joint summary, e.g. '4 prismatic (0.12 0.16 0.08 0.19) + 2 revolute (89° 60°)' (start → end motion)."""
+    groups = []
+    for kind in ("prismatic", "revolute"):
+        js = [j for j in obj.joints if j.type == kind]
+        if js:
+            d = [j.state_values["end"] - j.state_values["start"] for j in js]
+            vals = " ".join(f"{math.degrees(v):.0f}°" if kind == "revolute" else f"{v:.2f}" for v in d)
+            groups.append(f"{len(js)} {kind} ({vals})")
+    return " + ".join(groups)
+
+
+def list_table(seed: int = 0, scale: float = 1.0):
+    """A rich Table with one row per procedural object (built at ``seed``/``scale``)."""
+    from rich.table import Table
+
+    from twin import procedural
+
+    t = Table(title=f"procedural objects (seed {seed}, scale {scale:g})")
+    for col in ("name", "parts", "joints: motion start → end", "size", "description"):
+        t.add_column(col)
+    for name in procedural.NAMES:
+        obj = procedural.make(name, seed=seed, scale=scale)
+        ext = obj.bounds()[1] - obj.bounds()[0]
+        t.add_row(name, str(len(obj.parts)), joint_summary(obj), "×".join(f"{x:.2f}" for x in ext),
+                  procedural.describe(name))
+    return t
+
+
+@app.command("synth")
+def synth(
+    name: Optional[str] = typer.Argument(None, help="Procedural object name (see --list)."),
+    out: Optional[str] = typer.Option(None, "-o", "--out", help="Output capture folder."),
+    views: int = typer.Option(48, help="Train views per state."),
+    test_views: int = typer.Option(8, help="Test views per state."),
+    res: int = typer.Option(256, help="Image resolution (square)."),
+    seed: int = typer.Option(0, help="Seed for the object, cameras, regions and noise."),
+    regions: bool = typer.Option(False, "--regions", help="Also write per-view region maps (mask/NNNN.npy)."),
+    noise: str = typer.Option("none", help="Capture noise preset: none | realistic."),
+    scale: float = typer.Option(1.0, help="Object scale (largest dimension ~ SCALE scene units)."),
+    material: str = typer.Option("textured", help="Object material: textured | plain | dark."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing scene in OUT."),
+    list_objects: bool = typer.Option(False, "--list", help="List the procedural objects and exit."),
+) -> None:
+    """Render a procedural object at both states in MuJoCo and write the ArtGS/GEAR dataset + ground truth."""
+    from rich.console import Console
+
+    console = Console()
+    if list_objects:
+        console = Console(width=max(console.width, 150))
+        console.print(list_table(seed=seed, scale=scale))
+        return
+    if not name or not out:
+        console.print("[red]error:[/red] give an object NAME and -o DIR (or --list)")
+        raise typer.Exit(2)
+    import logging
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from sim_checks.synth import SynthSettings, synthesize
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    settings = SynthSettings(views=views, test_views=test_views, res=res, seed=seed, regions=regions, noise=noise,
+                             scale=scale, material=material, overwrite=overwrite)
+    try:
+        result = synthesize(name, out, settings)
+    except (KeyError, ValueError, FileExistsError) as e:
+        console.print(f"[red]error:[/red] {e.args[0] if isinstance(e, KeyError) else e}")
+        raise typer.Exit(2) from e
+    t = result.timings
+    console.print(f"wrote {out}: {len(result.info['parts'])} parts, {views}+{test_views} views/state at {res}px, "
+                  f"noise {noise}{', regions' if regions else ''}  ({t['total']:.1f} s: export {t['export']:.1f}, "
+                  f"render {t['render']:.1f}, write {t['write']:.1f})")
+    console.print(joint_summary_from_info(result.info))
+
+
+def joint_summary_from_info(info: dict) -> str:
+    out = []
+    for j in info["joints"]:
+        a, b = j["state_values"]["start"], j["state_values"]["end"]
+        if j["type"] == "revolute":
+            out.append(f"  {j['name']}: revolute {math.degrees(a):.1f}° → {math.degrees(b):.1f}°")
+        else:
+            out.append(f"  {j['name']}: prismatic {a:.3f} → {b:.3f}")
+    return "\n".join(out)
