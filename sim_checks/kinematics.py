@@ -239,9 +239,28 @@ def limit_rows(setup: Setup, loaded) -> list[Check]:
     return rows
 
 
+def joint_table_row(setup: Setup, loaded) -> Check:
+    """The URDF (as PyBullet reads it) declares the same joints, types and limits as the MJCF."""
+    if loaded.pb is None:
+        return flag("agreement", "joint-table", False, "the URDF did not load in PyBullet")
+    urdf = loaded.pb.joints
+    bad = [f"{j.name}: missing in the URDF" for j in setup.joints if j.name not in urdf]
+    bad += [f"{n}: not in the MJCF" for n in urdf if n not in {j.name for j in setup.joints}]
+    for j in setup.joints:
+        if j.name in urdf:
+            _, kind, lo, hi, *_r = urdf[j.name]
+            tol = 1e-6 * max(1.0, abs(j.limits[1] - j.limits[0]))
+            if kind != j.type:
+                bad.append(f"{j.name}: {j.type} in the MJCF, {kind} in the URDF")
+            elif abs(lo - j.limits[0]) > tol or abs(hi - j.limits[1]) > tol:
+                bad.append(f"{j.name}: limits [{j.limits[0]:.6g}, {j.limits[1]:.6g}] in the MJCF, [{lo:.6g}, {hi:.6g}] in the URDF")
+    return flag("agreement", "joint-table", not bad, "; ".join(bad) or f"{len(setup.joints)} joints agree")
+
+
 def run(setup: Setup, loaded, settings, checks: list[Check]) -> None:
     """Kinematics and agreement rows."""
     checks.extend(limit_rows(setup, loaded))
+    checks.append(joint_table_row(setup, loaded))
     motions = loader_motions(setup, loaded, settings)
     for key, m in motions.items():
         notes = m.pop("_notes", [])

@@ -30,10 +30,10 @@ def synth_capture(name: str, root) -> str:
     return out
 
 
-def export_gt(obj, out: str) -> str:
+def export_gt(obj, out: str, **kw) -> str:
     from twin.export import ExportSettings, export
 
-    export(obj, out, ExportSettings(collision="convex_hull"))
+    export(obj, out, ExportSettings(collision="convex_hull", **kw))
     return out
 
 
@@ -114,11 +114,31 @@ def test_gt_export_passes_and_writes_report(cabinet, tmp_path):
     assert "PASS" in html_section(report, out) and report.images[0] in html_section(report, out)
 
 
-def test_drawer_gt_export_passes(tmp_path):
+def _translated(obj, t):
+    """The same object moved by ``t`` [3] (meshes and joint origins)."""
+    T = np.eye(4)
+    T[:3, 3] = t
+    parts = []
+    for p in obj.parts:
+        m = p.mesh.copy()
+        m.apply_transform(T)
+        parts.append(dataclasses.replace(p, mesh=m))
+    joints = tuple(dataclasses.replace(j, origin=np.asarray(j.origin) + t) for j in obj.joints)
+    return dataclasses.replace(obj, parts=tuple(parts), joints=joints)
+
+
+def test_drawer_gt_export_recentred_passes(tmp_path):
+    """A recentred asset (frame moved off the capture's) is compared through export's world_from_capture."""
+    from sim_checks.synth import SynthSettings, synthesize
     from twin.procedural import make
 
-    obs = synth_capture("drawer", tmp_path)
-    _assert_gt_pass(validate(export_gt(make("drawer"), str(tmp_path / "asset")), obs, TIGHT))
+    obj = _translated(make("drawer"), np.array([0.4, -0.3, 0.2]))
+    obs = str(tmp_path / "obs")
+    synthesize(obj, obs, SynthSettings(views=8, test_views=1, res=64, seed=0))
+    asset = export_gt(obj, str(tmp_path / "asset"), recenter=True)
+    W = np.asarray(json.load(open(os.path.join(asset, "export_report.json")))["world_from_capture"])
+    assert np.allclose(W[:3, 3], [-0.4, 0.3, -0.2])
+    _assert_gt_pass(validate(asset, obs, TIGHT))
 
 
 @pytest.mark.slow
