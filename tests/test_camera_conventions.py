@@ -68,3 +68,16 @@ def test_depth_is_z_depth_not_ray_length(tmp_path):
     u, v = np.meshgrid(np.arange(64) + 0.5, np.arange(64) + 0.5)
     ray_factor = np.sqrt(1 + ((u - 32) / 40) ** 2 + ((v - 32) / 40) ** 2)[wall][near_wall]
     assert ray_factor.max() > 1.1
+
+
+def test_refuses_cameras_mujoco_cannot_reproduce():
+    from gear.io.types import Camera
+    from sim_checks.render import check_camera, render_asset
+
+    ok = Camera(64, 48, 50.0, 50.0, 32.0, 24.0, np.eye(4))
+    assert check_camera(ok) == []
+    bad = [Camera(64, 48, 50.0, 55.0, 32.0, 24.0, np.eye(4)), Camera(64, 48, 50.0, 50.0, 30.0, 24.0, np.eye(4))]
+    assert "non-square" in check_camera(bad[0])[0] and "principal point" in check_camera(bad[1])[0]
+    with pytest.raises(ValueError) as e:
+        render_asset("/nonexistent.xml", bad, "start")
+    assert "camera 0" in str(e.value) and "camera 1" in str(e.value)  # every problem, collected
