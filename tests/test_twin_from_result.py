@@ -20,7 +20,8 @@ def write_result(obj, out_dir: str, canonical: str = "end") -> str:
     meshes, parts, joints = {}, [], []
     for k, m in enumerate(posed):
         m = m.copy()
-        m.visual = m.visual.to_color()  # texture -> per-vertex colours, like a TSDF mesh
+        if m.visual.kind == "texture":
+            m.visual = m.visual.to_color()  # texture -> per-vertex colours, like a TSDF mesh
         meshes[(k, canonical)] = m
         parts.append(PartResult(k, "static" if k == 0 else f"dynamic_{k}", 100, {canonical: mesh_relpath(k, canonical)}))
     for j in obj.joints:

@@ -60,7 +60,13 @@ def part_collision(mesh: "trimesh.Trimesh", settings: "ExportSettings", name: st
     method = settings.collision
     hulls: list = []
     if method == "coacd":
-        hulls, note = run_coacd_limited(m, settings)
+        src = m
+        if len(m.faces) > settings.coacd_max_faces:  # collision needs no fine detail; CoACD time grows with faces
+            from twin.meshes import decimate
+
+            src = decimate(m, settings.coacd_max_faces)
+            log.info("%s: %d faces decimated to %d before CoACD", name, len(m.faces), len(src.faces))
+        hulls, note = run_coacd_limited(src, settings)
         if note:
             notes.append(f"{name}: {note}; fell back to the convex hull")
             log.warning(notes[-1])

@@ -55,6 +55,9 @@ class ExportSettings:
     coacd_time_limit_s: float = 60.0
     """Wall-clock limit per part; beyond it the CoACD process is killed and the convex hull is used
     (recorded in report['degraded'])."""
+    coacd_max_faces: int = 4000
+    """Part meshes with more faces are decimated to this many before CoACD (speed; the hulls are
+    coarse anyway)."""
     coacd_threads: int = 1
     """OpenMP threads given to each CoACD process."""
     seed: int = 0
@@ -184,7 +187,7 @@ def export(obj: ArticulatedObject, out_dir: str, settings: ExportSettings = Expo
     write_urdf(layout, paths.urdf)
     write_mjcf(layout, paths.mjcf)
     write_scene(layout, paths.scene_xml, os.path.basename(paths.mjcf))
-    write_readme(obj, layout, settings, report, paths.readme)
+    write_readme(obj, layout, settings, report, paths)
     with open(os.path.join(out_dir, "export_report.json"), "w") as f:
         json.dump(_jsonable({"settings": asdict(settings), "meta": dict(obj.meta or {}), **report}), f, indent=2)
     if report["degraded"]:
@@ -338,15 +341,23 @@ def geom_names(pa: PartAsset) -> list[str]:
     return vis + [f"{pa.name}_collision_{k}" for k in range(len(pa.collisions))]
 
 
-def write_readme(obj: ArticulatedObject, layout: AssetLayout, settings: ExportSettings, report: dict, path: str) -> None:
-    """README.md of the asset folder: source, settings, joints, derivation, frames, naming."""
+def write_readme(obj: ArticulatedObject, layout: AssetLayout, settings: ExportSettings, report: dict,
+                 paths: AssetPaths) -> None:
+    """README.md of the asset folder: files, usage, source, joints, derivation, frames, naming, settings."""
     meta = obj.meta or {}
     T = np.asarray(report["world_from_capture"])
+    urdf, mjcf = os.path.basename(paths.urdf), os.path.basename(paths.mjcf)
     L = [f"# {layout.name}", "", "Sim-ready articulated asset written by `twin.export` (gear-twin).", "",
-         "| file | content |", "|---|---|", "| `asset.urdf` | URDF (fixed base link, one link per movable part) |",
-         "| `asset.xml` | MJCF, keyframes " + ", ".join(f"`{s}`" for s in layout.states) + " |",
-         "| `scene.xml` | MJCF scene: floor + light, includes `asset.xml` |",
-         "| `assets/` | visual OBJ (+MTL/PNG) and collision hull OBJ per part |", "", "## Source", ""]
+         "| file | content |", "|---|---|", f"| `{urdf}` | URDF (fixed base link, one link per movable part) |",
+         f"| `{mjcf}` | MJCF, keyframes " + ", ".join(f"`{s}`" for s in layout.states) + " |",
+         f"| `scene.xml` | MJCF scene: floor + light, includes `{mjcf}` |",
+         "| `assets/` | visual OBJ (+MTL/PNG) and collision hull OBJ per part |",
+         "| `export_report.json` | settings, per-part/joint numbers, geom -> part map, frame transform |", "",
+         "## Usage", "", "```python", "import mujoco", "m = mujoco.MjModel.from_xml_path('scene.xml')",
+         "d = mujoco.MjData(m); mujoco.mj_resetDataKeyframe(m, d, m.key('end').id)", "",
+         "import pybullet as p", "p.connect(p.DIRECT)",
+         f"body = p.loadURDF('{urdf}', useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE)", "```", "",
+         "## Source", ""]
     L += [f"- {k}: `{v}`" for k, v in sorted(meta.items())] or ["- (no provenance recorded)"]
     L += ["", "## Joints", "", "| joint | type | parent → child | axis | origin (asset frame) | limits | "
           + " | ".join(layout.states) + " |", "|---" * (6 + len(layout.states)) + "|"]
