@@ -384,7 +384,7 @@ def write_readme(obj: ArticulatedObject, layout: AssetLayout, settings: ExportSe
           "## Naming", "", "body / link = part name; visual geoms `{part}_visual[_k]`; collision geoms "
           "`{part}_collision_{k}`; export_report.json `geom_part` maps every geom to its part.", "",
           "## Settings", "", "```", *[f"{k} = {v!r}" for k, v in asdict(settings).items()], "```", ""]
-    with open(path, "w") as f:
+    with open(paths.readme, "w") as f:
         f.write("\n".join(L))
 
 
