@@ -1,0 +1,55 @@
+"""Moving canonical surfels into the other state: soft (dual-quaternion blended, E-step) or hard
+(argmax part, M-step), plus the renders and losses both steps share."""
+from __future__ import annotations
+
+import torch
+
+from gear.em.data import ViewSet
+from gear.em.dualquat import dq_blend, dq_normalize, dq_to_qt
+
+
+def blended_motion(weights: torch.Tensor, dqs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-surfel rotation [N, 4] and translation [N, 3] of the softmax-blended part motions:
+    weights [N, K+1], dqs [K+1, 8]."""
+    return dq_to_qt(dq_blend(weights, dqs))
+
+
+def hard_motion(labels: torch.Tensor, dqs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-surfel rotation [N, 4] and translation [N, 3] of each surfel's own part: labels [N] long."""
+    return dq_to_qt(dq_normalize(dqs)[labels])
+
+
+def move(surfels, q: torch.Tensor, t: torch.Tensor):
+    """Surfels moved by per-surfel rigid motions (q [N, 4], t [N, 3])."""
+    from gear.render.surfels import rigid_transform
+
+    return rigid_transform(surfels, q, t)
+
+
+def render_view(surfels, vs: ViewSet, i: int, features: torch.Tensor | None = None):
+    """Render view ``i`` of a ViewSet (features [N, C] composited like colour)."""
+    from gear.render import render
+
+    return render(surfels, vs.cameras[i], features=features)
+
+
+def view_loss(out, vs: ViewSet, i: int) -> torch.Tensor:
+    """The seed's L_render of one rendered view against view ``i`` of ``vs`` (gear.em.losses)."""
+    from gear.em.losses import render_loss
+
+    return render_loss(out, vs.rgb[i], vs.depth[i], vs.alpha[i])
+
+
+def knn_loss(probs: torch.Tensor, neighbors: torch.Tensor) -> torch.Tensor:
+    """L_KNN = 1/(N|N|) Σ_i Σ_j∈N(i) ||m_i - m_j||²: probs [N, K+1], neighbors [N, k] long."""
+    diff = probs[:, None, :] - probs[neighbors]  # [N, k, K+1]
+    return (diff * diff).sum(-1).mean()
+
+
+def knn_indices(means: torch.Tensor, k: int) -> torch.Tensor:
+    """[N, k] long indices of each point's k nearest other points (scipy KD-tree)."""
+    from scipy.spatial import cKDTree
+
+    pts = means.detach().cpu().double().numpy()
+    _, idx = cKDTree(pts).query(pts, k=min(k + 1, len(pts)))
+    return torch.from_numpy(idx[:, 1:]).long()

@@ -1,0 +1,161 @@
+"""Depth-based shortcuts for the M-step: the observed depth of a state as an oriented point cloud, and
+a trimmed point-to-plane ICP (full rigid or translation-only) of a part's surfels against it.
+
+All distances are given relative to the object's bounding diagonal by the caller (see ``icp_refine``'s
+``scale``), never as absolute units. numpy / scipy only.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+
+@dataclass(frozen=True)
+class DepthCloud:
+    """Fused back-projected depth of one state's train views."""
+
+    points: np.ndarray
+    """[M, 3] world points (voxel-averaged)."""
+    normals: np.ndarray
+    """[M, 3] unit normals facing the cameras that saw them."""
+    tree: cKDTree
+    """KD-tree over ``points``."""
+    spacing: float = 0.0
+    """Median distance between neighbouring points (the data's resolution, scene units)."""
+
+
+def depth_normals(pts: np.ndarray, valid: np.ndarray, cam_center: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normals of a back-projected depth map: pts [H, W, 3], valid [H, W] -> ([H, W, 3], valid [H, W]);
+    central differences, only where all four neighbours are valid, oriented towards the camera."""
+    n = np.zeros_like(pts)
+    ok = np.zeros_like(valid)
+    dx = pts[1:-1, 2:] - pts[1:-1, :-2]
+    dy = pts[2:, 1:-1] - pts[:-2, 1:-1]
+    c = np.cross(dx, dy)
+    norm = np.linalg.norm(c, axis=-1, keepdims=True)
+    inner = valid[1:-1, 1:-1] & valid[1:-1, 2:] & valid[1:-1, :-2] & valid[2:, 1:-1] & valid[:-2, 1:-1]
+    c = c / np.maximum(norm, 1e-12)
+    flip = ((cam_center - pts[1:-1, 1:-1]) * c).sum(-1) < 0
+    c[flip] *= -1
+    n[1:-1, 1:-1] = c
+    ok[1:-1, 1:-1] = inner & (norm[..., 0] > 0)
+    return n, ok
+
+
+def depth_cloud(cameras, depth: np.ndarray, alpha: np.ndarray, voxel: float, edge_rel_jump: float = 0.02) -> DepthCloud:
+    """Oriented cloud of N depth maps [N, H, W] (with alpha [N, H, W]), voxel-averaged at ``voxel``.
+    Pixels next to a relative depth jump > ``edge_rel_jump`` are dropped (mixed / silhouette depth)."""
+    from gear.em.regions import depth_edges
+
+    P, N = [], []
+    for cam, d, a in zip(cameras, depth, alpha):
+        valid = (d > 0) & (a > 0.5) & ~depth_edges(d, edge_rel_jump)
+        pts = cam.backproject(d)
+        nrm, ok = depth_normals(pts, valid, cam.center)
+        P.append(pts[ok])
+        N.append(nrm[ok])
+    pts, nrm = np.concatenate(P), np.concatenate(N)
+    key = np.floor(pts / voxel).astype(np.int64)
+    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    ps = np.zeros((len(cnt), 3))
+    ns = np.zeros((len(cnt), 3))
+    np.add.at(ps, inv, pts)
+    np.add.at(ns, inv, nrm)
+    ps /= cnt[:, None]
+    ns /= np.maximum(np.linalg.norm(ns, axis=1, keepdims=True), 1e-12)
+    tree = cKDTree(ps)
+    d, _ = tree.query(ps[:: max(1, len(ps) // 5000)], k=2)
+    return DepthCloud(ps, ns, tree, float(np.median(d[:, 1])))
+
+
+@dataclass(frozen=True)
+class ICPResult:
+    """Outcome of one ICP run."""
+
+    transform: np.ndarray
+    """[4, 4] refined motion."""
+    rmse: float
+    """Point-to-plane RMS residual of the final inliers (scene units)."""
+    inlier_fraction: float
+    """Share of source points with an accepted correspondence at the final radius."""
+
+
+def _step(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, radius: float,
+          translation_only: bool, min_normal_dot: float):
+    """One Gauss-Newton point-to-plane update; returns (T_new, residuals, inlier count)."""
+    p = src @ T[:3, :3].T + T[:3, 3]  # [N, 3]
+    n_src = src_n @ T[:3, :3].T
+    dist, idx = cloud.tree.query(p, distance_upper_bound=radius)
+    ok = np.isfinite(dist)
+    idx_ok = np.where(ok, idx, 0)
+    q, nq = cloud.points[idx_ok], cloud.normals[idx_ok]
+    # source normals are oriented outwards (see ``orient_normals``): front never matches back
+    ok &= (n_src * nq).sum(-1) > min_normal_dot
+    if ok.sum() < 6:
+        return T, np.zeros(0), 0
+    p, q, nq = p[ok], q[ok], nq[ok]
+    r = ((p - q) * nq).sum(-1)  # [M]
+    sigma = max(np.median(np.abs(r)) * 1.4826, 1e-9)
+    w = 1.0 / np.maximum(1.0, np.abs(r) / (2.0 * sigma))  # Huber weights
+    J = nq if translation_only else np.concatenate([np.cross(p, nq), nq], axis=1)  # [M, 3|6]
+    H = (J * w[:, None]).T @ J
+    g = (J * w[:, None]).T @ r
+    H += np.eye(H.shape[0]) * 1e-9 * np.trace(H)
+    x = -np.linalg.solve(H, g)
+    dT = np.eye(4)
+    if translation_only:
+        dT[:3, 3] = x
+    else:
+        dT[:3, :3] = Rotation.from_rotvec(x[:3]).as_matrix()
+        dT[:3, 3] = x[3:]
+    return dT @ T, r, int(ok.sum())
+
+
+def icp_refine(src: np.ndarray, src_normals: np.ndarray, cloud: DepthCloud, T0: np.ndarray, scale: float,
+               radii: tuple[float, ...] = (0.05, 0.02, 0.01, 0.005), iters_per_radius: int = 10,
+               translation_only: bool = False, min_normal_dot: float = 0.5) -> ICPResult:
+    """Trimmed point-to-plane ICP of points src [N, 3] (normals [N, 3]) onto ``cloud`` from T0 [4, 4].
+    ``radii`` are correspondence radii relative to ``scale`` (the object's bounding diagonal), coarse to
+    fine, never below 3x the cloud's point spacing (the data's resolution). With ``translation_only`` the
+    rotation of T0 is kept (prismatic parts)."""
+    T = np.asarray(T0, dtype=np.float64).copy()
+    r, n_in = np.zeros(0), 0
+    floor = 3.0 * cloud.spacing
+    for rad in radii:
+        for _ in range(iters_per_radius):
+            T_new, r, n_in = _step(src, src_normals, cloud, T, max(rad * scale, floor), translation_only, min_normal_dot)
+            delta = np.abs(T_new - T).max()
+            T = T_new
+            if delta < 1e-9 * max(scale, 1e-9) + 1e-12:
+                break
+    rmse = float(np.sqrt(np.mean(r ** 2))) if len(r) else float("inf")
+    return ICPResult(T, rmse, n_in / max(len(src), 1))
+
+
+def orient_normals(points: np.ndarray, normals: np.ndarray, cloud: DepthCloud) -> np.ndarray:
+    """Flip normals [N, 3] of points [N, 3] to agree with the nearest observed (camera-facing, hence
+    outward) normal of the same state's depth cloud."""
+    _, idx = cloud.tree.query(points)
+    flip = (normals * cloud.normals[idx]).sum(-1) < 0
+    out = normals.copy()
+    out[flip] *= -1
+    return out
+
+
+def point_residuals(points: np.ndarray, transforms: np.ndarray, cloud: DepthCloud, radius: float) -> np.ndarray:
+    """Point-to-plane distance of each point [N, 3] moved by each part's motion (transforms [K+1, 4, 4])
+    to its nearest cloud point; ``radius`` where no cloud point lies within ``radius`` -> [N, K+1]
+    (the geometric E-step evidence)."""
+    out = np.empty((len(points), len(transforms)))
+    for k, T in enumerate(transforms):
+        p = points @ T[:3, :3].T + T[:3, 3]
+        d, idx = cloud.tree.query(p, distance_upper_bound=radius)
+        ok = np.isfinite(d)
+        j = np.where(ok, idx, 0)
+        plane = np.abs(((p - cloud.points[j]) * cloud.normals[j]).sum(-1))
+        out[:, k] = np.where(ok, np.minimum(plane, radius), radius)
+    return out

@@ -1,0 +1,83 @@
+"""EMSettings: every knob of the EM refinement (presets in configs/*.toml, table [em])."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+
+@dataclass(frozen=True)
+class EMSettings:
+    """Settings of the E/M alternation, region aggregation, joint classification and the CPU shortcuts.
+    Defaults are the seed's values (paper preset); configs/fast.toml scales the iteration counts."""
+
+    iterations: int = 30000
+    """Total EM iterations (the seed: 30k after 30k per-state iterations)."""
+    alternate_every: int = 500
+    """E-step and M-step each run this many iterations before switching (the seed: 500)."""
+    classify_at: int = 10000
+    """Iteration at which joint types are decided (the seed: 10k of 30k)."""
+    schedule: Literal["em", "joint", "staged"] = "em"
+    """'em' alternates; 'joint' optimizes masks and motions together (soft blending); 'staged' runs all
+    E-step iterations, then all M-step iterations (the seed's two ablations)."""
+    first_step: Literal["E", "M"] = "E"
+    """Which step the 'em' alternation starts with ('M' lets the first E-step see ICP-refined motions)."""
+    prismatic_threshold_deg: float = 10.0
+    """Rotation below this angle at ``classify_at`` -> prismatic (rotation fixed to identity)."""
+    prismatic_vote_boost: float = 4.0
+    """γ: region votes for prismatic parts are multiplied by this (the seed: 4)."""
+    lambda_sam: float = 0.1
+    """Weight of CE(M, F), the region-aggregation loss (the seed: 0.1)."""
+    lambda_knn: float = 0.1
+    """Weight of the KNN mask-consistency loss (the seed: 0.1)."""
+    knn_neighbors: int = 3
+    """Neighbours per surfel in the KNN loss (the seed: 3)."""
+    lr_mask: float = 0.05
+    """Adam learning rate of the per-surfel mask logits."""
+    lr_rotation: float = 2e-4
+    """Adam learning rate of the real (rotation) part of each part's dual quaternion."""
+    lr_translation: float = 2e-4
+    """Adam learning rate of the dual (translation) part, relative to the object's bounding diagonal."""
+    train_surfels: bool = False
+    """Also refine surfel colours/opacities during EM (the seed keeps training the Gaussians)."""
+    opacity_reset_every: int = 3000
+    """Opacity reset interval while ``train_surfels`` (0 = never); parts with fewer surfels than
+    ``opacity_reset_min_surfels`` are skipped."""
+    opacity_reset_min_surfels: int = 2000
+    """Parts with fewer surfels keep their opacity at a reset (the seed: 2000)."""
+    resolution_scale: float = 1.0
+    """Images are rendered at this fraction of the capture resolution (final stage of coarse-to-fine)."""
+    coarse_to_fine: tuple[float, ...] = ()
+    """Earlier resolution fractions, used for equal shares of the iterations before ``resolution_scale``."""
+    views_per_step: int = 1
+    """Train views (per state) rendered per iteration."""
+    icp_warm_start: bool = True
+    """Warm-start every M-step by point-to-plane ICP of each part's surfels against the other state's
+    back-projected depth (a CPU shortcut; the render-loss M-step still runs after it)."""
+    icp_radii: tuple[float, ...] = (0.08, 0.04, 0.02, 0.01, 0.005, 0.003)
+    """ICP correspondence radii, relative to the object's bounding diagonal, coarse to fine."""
+    icp_iters: int = 15
+    """ICP iterations per radius."""
+    cloud_voxel: float = 0.002
+    """Voxel of the fused depth cloud, relative to the bounding diagonal."""
+    geometric_estep: bool = True
+    """Warm-start every E-step's logits with the geometric evidence (each surfel's distance to the other
+    state's depth under each part's motion); the render-loss E-step still runs after it."""
+    geometric_margin: float = 0.004
+    """A surfel is re-labelled only when one part explains it better by this much (relative to the
+    bounding diagonal) and lies within ``geometric_radius`` of the observed depth."""
+    geometric_radius: float = 0.01
+    """Distance (relative to the bounding diagonal) within which a moved surfel counts as observed."""
+    logit_init: float = 4.0
+    """Magnitude of the initial logit of a surfel's labelled part."""
+    select_every: int = 0
+    """Held-out render loss is evaluated after every M-step (0) or every N iterations."""
+    test_views: int = 0
+    """Held-out views per state used for model selection (0 = all)."""
+    min_part_surfels: int = 30
+    """A movable part left with fewer canonical surfels is dropped (recorded as a degradation)."""
+    sam_checkpoint: str = ""
+    """Path to a SAM checkpoint: enables SAM automatic regions when the ``sam`` extra is installed."""
+    use_scene_regions: bool = True
+    """Use region maps shipped with the capture when present."""
+    seed: int = 0
+    """Random seed (view order, initialisation)."""
