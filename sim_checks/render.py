@@ -180,18 +180,25 @@ class RenderJob:
 
 
 def render_asset(mjcf_path: str, cameras: Sequence[Camera], qpos: dict[str, float] | str,
-                 part_names: Sequence[str] | None = None, settings: RenderSettings = RenderSettings()) -> list[RenderResult]:
+                 part_names: Sequence[str] | None = None, settings: RenderSettings = RenderSettings(),
+                 world_from_capture: np.ndarray | None = None) -> list[RenderResult]:
     """Render ``mjcf_path`` at ``qpos`` (joint name -> value, or a keyframe name such as 'start')
     from every camera; see ``RenderResult``. ``part_names`` gives the part order of ``part_ids``
-    (bodies are matched by name); None = bodies in model order."""
-    return render_jobs(mjcf_path, [RenderJob(cameras, qpos, settings)], part_names)[0]
+    (bodies are matched by name); None = bodies in model order. Cameras are in the asset's world
+    frame, or in the capture frame when ``world_from_capture`` ([4, 4], e.g. ``twin.export``'s
+    ``report['world_from_capture']`` of a recentred asset) is given."""
+    return render_jobs(mjcf_path, [RenderJob(cameras, qpos, settings)], part_names, world_from_capture)[0]
 
 
-def render_jobs(mjcf_path: str, jobs: Sequence[RenderJob], part_names: Sequence[str] | None = None) -> list[list[RenderResult]]:
+def render_jobs(mjcf_path: str, jobs: Sequence[RenderJob], part_names: Sequence[str] | None = None,
+                world_from_capture: np.ndarray | None = None) -> list[list[RenderResult]]:
     """Render several jobs with one compiled model and one GL context per resolution (creating a
     context costs about a second with software GL, so batch what you can)."""
     import mujoco
 
+    if world_from_capture is not None:
+        W = np.asarray(world_from_capture, np.float64)
+        jobs = [RenderJob(tuple(_moved(c, W) for c in j.cameras), j.qpos, j.settings) for j in jobs]
     cams = [c for j in jobs for c in j.cameras]
     problems = [f"camera {i}: {p}" for i, c in enumerate(cams) for p in check_camera(c)]
     if len({j.settings.background for j in jobs}) > 1:
@@ -222,6 +229,11 @@ def render_jobs(mjcf_path: str, jobs: Sequence[RenderJob], part_names: Sequence[
         for r in renderers.values():
             r.close()
     return out
+
+
+def _moved(cam: Camera, W: np.ndarray) -> Camera:
+    """The same camera with its pose expressed in another frame (``W`` @ c2w, W rigid)."""
+    return Camera(cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, W @ np.asarray(cam.c2w, np.float64))
 
 
 def _set_clip_planes(model, cameras: Sequence[Camera]) -> None:

@@ -81,3 +81,26 @@ def test_refuses_cameras_mujoco_cannot_reproduce():
     with pytest.raises(ValueError) as e:
         render_asset("/nonexistent.xml", bad, "start")
     assert "camera 0" in str(e.value) and "camera 1" in str(e.value)  # every problem, collected
+
+
+def test_recentred_asset_renders_the_same_from_capture_cameras(tmp_path):
+    from sim_checks.render import render_asset
+    from sim_checks.synth import bounding_sphere, sphere_cameras
+    from twin.export import ExportSettings, export
+
+    obj = procedural.make("drawer", seed=3)
+    obj = type(obj)(obj.name, tuple(type(p)(p.name, p.mesh.copy().apply_translation([0.4, -0.2, 0.3])) for p in obj.parts),
+                    tuple(type(j)(j.name, j.type, j.parent, j.child, j.axis, j.origin + [0.4, -0.2, 0.3], j.limits,
+                                  j.state_values) for j in obj.joints))
+    c, r = bounding_sphere(obj)
+    cams = sphere_cameras(2, c, 3 * r, 48, 45.0, (10.0, 40.0), np.random.default_rng(0))
+    plain = export(obj, str(tmp_path / "a"), ExportSettings(collision="none"))
+    moved = export(obj, str(tmp_path / "b"), ExportSettings(collision="none", recenter=True))
+    W = np.asarray(moved.report["world_from_capture"])
+    assert np.linalg.norm(W[:3, 3]) > 0.1
+    a = render_asset(plain.mjcf, cams, "end")
+    b = render_asset(moved.mjcf, cams, "end", world_from_capture=W)
+    for x, y in zip(a, b):
+        both = (x.depth > 0) & (y.depth > 0)
+        assert both.mean() > 0.05 and (x.alpha != y.alpha).mean() < 0.01
+        assert np.abs(x.depth[both] - y.depth[both]).max() < 1e-3 * obj.diagonal()
