@@ -173,9 +173,11 @@ def export(obj: ArticulatedObject, out_dir: str, settings: ExportSettings = Expo
         raise ValueError(f"urdf_name must be a file name ending in .urdf, got {urdf_name!r}")
     stem = urdf_name[: -len(".urdf")]
     from twin.mjcf import write_mjcf, write_scene
+    from twin.readme import write_readme
     from twin.urdf import write_urdf
 
     obj.validate()
+    validate_settings(settings)
     assets = os.path.join(out_dir, "assets")
     os.makedirs(assets, exist_ok=True)
     layout, report = build_layout(obj, assets, settings)
@@ -193,6 +195,29 @@ def export(obj: ArticulatedObject, out_dir: str, settings: ExportSettings = Expo
     if report["degraded"]:
         log.warning("export of %s degraded: %s", layout.name, "; ".join(report["degraded"]))
     return paths
+
+
+def validate_settings(s: ExportSettings) -> None:
+    """Raise ValueError listing every unusable setting at once."""
+    p = []
+    if s.collision not in ("coacd", "components", "convex_hull", "none"):
+        p.append(f"collision={s.collision!r}: use coacd | components | convex_hull | none")
+    for name in ("density", "coacd_time_limit_s", "coacd_threshold", "limit_timeconst", "velocity"):
+        if not getattr(s, name) > 0:
+            p.append(f"{name}={getattr(s, name)!r} must be > 0")
+    for name in ("damping", "frictionloss", "armature", "effort", "limit_margin"):
+        if not getattr(s, name) >= 0:
+            p.append(f"{name}={getattr(s, name)!r} must be >= 0")
+    if s.total_mass is not None and not s.total_mass > 0:
+        p.append(f"total_mass={s.total_mass!r} must be > 0 (or None)")
+    if s.max_visual_faces < 4 or s.coacd_max_faces < 4:
+        p.append("max_visual_faces and coacd_max_faces must be >= 4")
+    if s.max_ch_vertex != -1 and s.max_ch_vertex < 4:
+        p.append(f"max_ch_vertex={s.max_ch_vertex} must be >= 4 (or -1 for no cap)")
+    if s.max_convex_hull == 0 or s.max_convex_hull < -1:
+        p.append(f"max_convex_hull={s.max_convex_hull} must be >= 1 (or -1 for no cap)")
+    if p:
+        raise ValueError("invalid ExportSettings:\n  - " + "\n  - ".join(p))
 
 
 def _jsonable(x):
@@ -339,54 +364,3 @@ def geom_names(pa: PartAsset) -> list[str]:
     """Visual geom names then collision geom names of one part (shared by both writers)."""
     vis = [f"{pa.name}_visual"] if len(pa.visuals) == 1 else [f"{pa.name}_visual_{k}" for k in range(len(pa.visuals))]
     return vis + [f"{pa.name}_collision_{k}" for k in range(len(pa.collisions))]
-
-
-def write_readme(obj: ArticulatedObject, layout: AssetLayout, settings: ExportSettings, report: dict,
-                 paths: AssetPaths) -> None:
-    """README.md of the asset folder: files, usage, source, joints, derivation, frames, naming, settings."""
-    meta = obj.meta or {}
-    T = np.asarray(report["world_from_capture"])
-    urdf, mjcf = os.path.basename(paths.urdf), os.path.basename(paths.mjcf)
-    L = [f"# {layout.name}", "", "Sim-ready articulated asset written by `twin.export` (gear-twin).", "",
-         "| file | content |", "|---|---|", f"| `{urdf}` | URDF (fixed base link, one link per movable part) |",
-         f"| `{mjcf}` | MJCF, keyframes " + ", ".join(f"`{s}`" for s in layout.states) + " |",
-         f"| `scene.xml` | MJCF scene: floor + light, includes `{mjcf}` |",
-         "| `assets/` | visual OBJ (+MTL/PNG) and collision hull OBJ per part |",
-         "| `export_report.json` | settings, per-part/joint numbers, geom -> part map, frame transform |", "",
-         "## Usage", "", "```python", "import mujoco", "m = mujoco.MjModel.from_xml_path('scene.xml')",
-         "d = mujoco.MjData(m); mujoco.mj_resetDataKeyframe(m, d, m.key('end').id)", "",
-         "import pybullet as p", "p.connect(p.DIRECT)",
-         f"body = p.loadURDF('{urdf}', useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE)", "```", "",
-         "## Source", ""]
-    L += [f"- {k}: `{v}`" for k, v in sorted(meta.items())] or ["- (no provenance recorded)"]
-    L += ["", "## Joints", "", "| joint | type | parent → child | axis | origin (asset frame) | limits | "
-          + " | ".join(layout.states) + " |", "|---" * (6 + len(layout.states)) + "|"]
-    for ja in layout.joints:
-        r = report["joints"][ja.name]
-        unit = "rad" if ja.type == "revolute" else "units"
-        vals = " | ".join(f"{ja.state_values.get(s, float('nan')):.4f}" for s in layout.states)
-        L.append(f"| `{ja.name}` | {ja.type} | {ja.parent} → {ja.child} | {_fmt(ja.axis)} | {_fmt(r['origin'])} | "
-                 f"[{ja.limits[0]:.4f}, {ja.limits[1]:.4f}] {unit} | {vals} |")
-    L += ["", "Joint dynamics (written explicitly in both files; URDF has no armature field):", ""]
-    L += [f"- `{ja.name}`: damping {ja.damping:.4g}, frictionloss {ja.frictionloss:.4g}, armature {ja.armature:.4g}, "
-          f"effort {ja.effort:.4g}, velocity {ja.velocity:.4g}" for ja in layout.joints]
-    L += ["", "## Derivation", "", "| part | visual faces (in → out) | texture | collision | hulls | mass | mass from |",
-          "|---|---|---|---|---|---|---|"]
-    for name, p in report["parts"].items():
-        L.append(f"| {name} | {p['input_faces']} → {p['visual_faces']} | {'yes' if p['textured'] else 'no'} | "
-                 f"{p['collision']} | {p['hulls']} | {p['mass']:.4g} | {p['mass_source']} |")
-    L += ["", "Degradations: " + ("none" if not report["degraded"] else ""), *[f"- {d}" for d in report["degraded"]]]
-    L += ["", "## Frames", "", "Body/link frames sit at each joint's origin (pivot) with world orientation; meshes are "
-          "stored in their body frame; joint axes are given in the joint frame.",
-          "Asset world from capture frame (" + ("recentred: base bottom centre at the origin" if settings.recenter
-                                                else "identity: the capture's world frame is kept") + "):", "", "```",
-          *[" ".join(f"{v: .6f}" for v in row) for row in T], "```", "",
-          "## Naming", "", "body / link = part name; visual geoms `{part}_visual[_k]`; collision geoms "
-          "`{part}_collision_{k}`; export_report.json `geom_part` maps every geom to its part.", "",
-          "## Settings", "", "```", *[f"{k} = {v!r}" for k, v in asdict(settings).items()], "```", ""]
-    with open(paths.readme, "w") as f:
-        f.write("\n".join(L))
-
-
-def _fmt(v) -> str:
-    return "(" + ", ".join(f"{float(x):.4f}" for x in v) + ")"

@@ -132,8 +132,7 @@ def _colour_kind(mesh) -> str:
     """'texture' | 'vertex' | 'face' | 'none' for a trimesh visual."""
     vis = mesh.visual
     if getattr(vis, "kind", None) == "texture":
-        img = getattr(getattr(vis, "material", None), "image", None)
-        if getattr(vis, "uv", None) is not None and len(vis.uv) == len(mesh.vertices) and img is not None:
+        if getattr(vis, "uv", None) is not None and len(vis.uv) == len(mesh.vertices) and _image(mesh) is not None:
             return "texture"
         return "none"
     if getattr(vis, "kind", None) == "vertex":
@@ -141,6 +140,22 @@ def _colour_kind(mesh) -> str:
     if getattr(vis, "kind", None) == "face":
         return "face"
     return "none"
+
+
+def _image(mesh):
+    """The texture image of a TextureVisuals (Simple or PBR material), or None."""
+    mat = getattr(mesh.visual, "material", None)
+    img = getattr(mat, "image", None)
+    return img if img is not None else getattr(mat, "baseColorTexture", None)
+
+
+def _material_rgba(mesh) -> tuple[float, float, float, float]:
+    """Flat colour of an untextured mesh's material (grey when it has none)."""
+    mat = getattr(mesh.visual, "material", None)
+    c = getattr(mat, "main_color", None)
+    if c is None:
+        return DEFAULT_RGBA
+    return tuple(float(v) / 255.0 for v in np.asarray(c, np.float64)[:4])
 
 
 def write_visual(mesh, assets_dir: str, stem: str, max_materials: int = 8, cell_px: int = 4) -> list[VisualPiece]:
@@ -152,7 +167,7 @@ def write_visual(mesh, assets_dir: str, stem: str, max_materials: int = 8, cell_
     if kind == "texture":
         from PIL import Image
 
-        img = mesh.visual.material.image
+        img = _image(mesh)
         img = img if isinstance(img, Image.Image) else Image.fromarray(np.asarray(img))
         png = f"{stem}.png"
         img.convert("RGB").save(os.path.join(assets_dir, png))
@@ -160,8 +175,9 @@ def write_visual(mesh, assets_dir: str, stem: str, max_materials: int = 8, cell_
         _write_obj(os.path.join(assets_dir, f"{stem}.obj"), V, F, uv, F, png, (1, 1, 1, 1))
         return [VisualPiece(f"{stem}.obj", png, (1.0, 1.0, 1.0, 1.0), len(F))]
     if kind == "none":
-        _write_obj(os.path.join(assets_dir, f"{stem}.obj"), V, F, None, None, None, DEFAULT_RGBA)
-        return [VisualPiece(f"{stem}.obj", None, DEFAULT_RGBA, len(F))]
+        rgba = _material_rgba(mesh)
+        _write_obj(os.path.join(assets_dir, f"{stem}.obj"), V, F, None, None, None, rgba)
+        return [VisualPiece(f"{stem}.obj", None, rgba, len(F))]
     corner = _corner_colours(mesh, kind)  # [F, 3, 4] uint8
     face_key = corner.reshape(len(F), -1)
     flat = (corner == corner[:, :1]).all(axis=(1, 2))  # [F] one colour per face

@@ -76,13 +76,19 @@ def _body(parent_el: etree._Element, pa: "PartAsset", parent_pos: np.ndarray, ja
     return b
 
 
+def class_name(layout: "AssetLayout") -> str:
+    """The asset's top default class (its name, unless that clashes with MuJoCo's or ours)."""
+    return f"{layout.name}_asset" if layout.name in ("main", "visual", "collision") else layout.name
+
+
 def mjcf_tree(layout: "AssetLayout") -> etree._ElementTree:
     """The MJCF document (asset.xml) for ``layout``."""
+    cls = class_name(layout)
     root = etree.Element("mujoco", model=layout.name)
     etree.SubElement(root, "compiler", angle="radian", meshdir="assets", texturedir="assets",
                      autolimits="true", inertiafromgeom="false")
     etree.SubElement(root, "option", integrator="implicitfast")
-    _defaults(root, layout.name)
+    _defaults(root, cls)
     _assets(root, layout)
     world = etree.SubElement(root, "worldbody")
     joint_of = {ja.child: ja for ja in layout.joints}
@@ -91,7 +97,7 @@ def mjcf_tree(layout: "AssetLayout") -> etree._ElementTree:
     for pa in layout.parts:  # depth-first: parents come first
         if pa.parent is None:  # the base: no joint, welded to the world
             els[pa.name] = _body(world, pa, np.zeros(3), None)
-            els[pa.name].set("childclass", layout.name)
+            els[pa.name].set("childclass", cls)
         else:
             els[pa.name] = _body(els[pa.parent], pa, by_name[pa.parent].pos, joint_of[pa.name])
     _excludes(root, layout)
