@@ -176,6 +176,14 @@ def test_cli(tmp_path):
     assert json.load(open(os.path.join(out, "gt", "synth.json")))["meta"]["material"] == "dark"
     assert runner.invoke(app, args).exit_code == 2  # exists, no --overwrite
     assert runner.invoke(app, args + ["--overwrite"]).exit_code == 0
+    fine = ["synth", "cabinet_door", "-o", str(tmp_path / "fine"), "--views", "1", "--test-views", "0", "--res", "32",
+            "--noise", "realistic", "--set", "noise.depth_sigma=0.01", "--set", "object.open_deg=45"]
+    r = runner.invoke(app, fine)
+    assert r.exit_code == 0, r.output
+    info = json.load(open(os.path.join(tmp_path, "fine", "gt", "synth.json")))
+    assert info["noise"]["depth_sigma"] == 0.01 and info["noise"]["edge_dropout"] == N.NOISE_PRESETS["realistic"].edge_dropout
+    assert math.isclose(info["joints"][0]["state_values"]["end"], math.radians(45))
+    assert runner.invoke(app, fine[:4] + ["--set", "noise.bogus=1"]).exit_code == 2
     assert runner.invoke(app, ["synth", "spaceship", "-o", str(tmp_path / "x")]).exit_code == 2
     assert runner.invoke(app, ["synth", "laptop", "-o", str(tmp_path / "y"), "--noise", "loud"]).exit_code == 2
 

@@ -2,6 +2,7 @@
 (ArtGS / GEAR format + gt/), and `gear-twin synth --list`: the objects and their joints."""
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Optional
 
@@ -53,6 +54,9 @@ def synth(
     material: str = typer.Option("textured", help="Object material: textured | plain | dark."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing scene in OUT."),
     list_objects: bool = typer.Option(False, "--list", help="List the procedural objects and exit."),
+    sets: Optional[list[str]] = typer.Option(None, "--set", help="Finer settings, repeatable: synth.FIELD=V "
+                                             "(SynthSettings), noise.FIELD=V (NoiseSettings, on top of --noise), "
+                                             "object.PARAM=V (procedural parameter, e.g. object.open_deg=45)."),
 ) -> None:
     """Render a procedural object at both states in MuJoCo and write the ArtGS/GEAR dataset + ground truth."""
     from rich.console import Console
@@ -69,13 +73,13 @@ def synth(
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from sim_checks.synth import SynthSettings, synthesize
+    from sim_checks.synth import synthesize
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    settings = SynthSettings(views=views, test_views=test_views, res=res, seed=seed, regions=regions, noise=noise,
-                             scale=scale, material=material, overwrite=overwrite)
     try:
-        result = synthesize(name, out, settings)
+        settings, obj = _settings(name, sets or [], dict(views=views, test_views=test_views, res=res, seed=seed,
+                                  regions=regions, noise=noise, scale=scale, material=material, overwrite=overwrite))
+        result = synthesize(obj, out, settings)
     except (KeyError, ValueError, FileExistsError) as e:
         console.print(f"[red]error:[/red] {e.args[0] if isinstance(e, KeyError) else e}")
         raise typer.Exit(2) from e
@@ -84,6 +88,32 @@ def synth(
                   f"noise {noise}{', regions' if regions else ''}  ({t['total']:.1f} s: export {t['export']:.1f}, "
                   f"render {t['render']:.1f}, write {t['write']:.1f})")
     console.print(joint_summary_from_info(result.info))
+
+
+def _settings(name: str, sets: list[str], flags: dict):
+    """(SynthSettings, ArticulatedObject) from the flags and ``--set`` overrides (unknown sections or
+    fields raise ValueError)."""
+    from gear.config import apply_overrides, parse_set
+    from sim_checks.noise import NoiseSettings, noise_preset
+    from sim_checks.synth import SynthSettings
+    from twin import procedural
+
+    table = parse_set(sets)
+    unknown = sorted(set(table) - {"synth", "noise", "object"})
+    if unknown:
+        raise ValueError(f"--set sections {unknown} unknown; use synth.*, noise.* or object.*")
+    settings = apply_overrides(SynthSettings(**flags), table.get("synth"))
+    noise = apply_overrides(noise_preset(settings.noise) if isinstance(settings.noise, str) else settings.noise,
+                            table.get("noise"))
+    settings = dataclasses.replace(settings, noise=noise if isinstance(noise, NoiseSettings) else settings.noise)
+    params = {}
+    for k, v in (table.get("object") or {}).items():
+        try:
+            params[k] = float(v)
+        except ValueError as e:
+            raise ValueError(f"object.{k}: not a number ({v!r})") from e
+    obj = procedural.make(name, seed=settings.seed, scale=settings.scale, material=settings.material, **params)
+    return settings, obj
 
 
 def joint_summary_from_info(info: dict) -> str:
