@@ -1,0 +1,182 @@
+"""`gear-twin build` end to end on a tiny synthesized cabinet door: the asset loads in MuJoCo and PyBullet,
+the joint is revolute about the right axis (vs the ground truth we generated), everything a user needs is
+written (report.html with its images, settings to repeat the run, check report), and same input + preset +
+seed give the same joints (bitwise, CPU) and the same asset bytes."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from _build_helpers import leftovers, tiny_scene
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+CUT = ["--set", "em.iterations=200", "--set", "em.alternate_every=50", "--set", "em.classify_at=100"]
+"""Iteration cuts on top of the fast preset for the tiny scene (fields every EMSettings has)."""
+
+
+def build_args(scene: str, out: str, *extra: str) -> list[str]:
+    return ["build", scene, "-o", os.path.join(out, "asset.urdf"), "--preset", "fast", "--seed", "3", *CUT, *extra]
+
+
+def invoke(args):
+    from gear.cli import app
+
+    return CliRunner().invoke(app, args)
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    return tiny_scene(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def built(scene, tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("build") / "out")
+    res = invoke(build_args(scene, out))
+    return scene, out, res
+
+
+def _gt_axis(scene: str):
+    from gear.io import load_gt
+
+    gt = load_gt(scene)
+    assert len(gt.joints) == 1
+    return gt.joints[0]
+
+
+def _angle_deg(a, b) -> float:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    c = abs(float(a @ b)) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return math.degrees(math.acos(min(1.0, c)))
+
+
+def test_build_end_to_end(built):
+    scene, out, res = built
+    assert res.exit_code in (0, 1), res.output
+    for f in ("asset.urdf", "asset.xml", "scene.xml", "README.md", "report.html", "settings.json", "settings.toml",
+              "build.json", "result/result.json", "check/report.json"):
+        assert os.path.isfile(os.path.join(out, f)), f
+    assert os.listdir(os.path.join(out, "assets"))
+    status = json.load(open(os.path.join(out, "build.json")))
+    check = json.load(open(os.path.join(out, "check/report.json")))
+    passed = all(c["passed"] for c in check["checks"])
+    # exit code, status file and FAILED marker all agree with the check
+    assert (res.exit_code == 0) == passed == (status["status"] == "passed") == (not os.path.exists(os.path.join(out, "FAILED")))
+    assert leftovers(os.path.dirname(out)) == []
+    # the joint is right (vs our generated ground truth)
+    result = json.load(open(os.path.join(out, "result/result.json")))
+    gt = _gt_axis(scene)
+    assert [j["type"] for j in result["joints"]] == ["revolute"]
+    assert _angle_deg(result["joints"][0]["axis"], gt.axis) < 3.0
+    assert check["asset"] == os.path.join(out, "asset.urdf")  # paths point at the final folder, not the temp one
+
+
+def test_asset_loads_in_both_simulators(built):
+    import mujoco
+    import pybullet as p
+
+    scene, out, _ = built
+    gt = _gt_axis(scene)
+    for f in ("asset.xml", "asset.urdf", "scene.xml"):
+        m = mujoco.MjModel.from_xml_path(os.path.join(out, f))
+        hinges = [m.joint(i) for i in range(m.njnt) if m.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE]
+        assert len(hinges) == 1, f
+        d = mujoco.MjData(m)
+        mujoco.mj_step(m, d)
+        world_axis = d.xaxis[hinges[0].id]
+        assert _angle_deg(world_axis, gt.axis) < 3.0, f
+    cid = p.connect(p.DIRECT)
+    try:
+        body = p.loadURDF(os.path.join(out, "asset.urdf"), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE,
+                          physicsClientId=cid)
+        assert body >= 0
+        joints = [p.getJointInfo(body, i, physicsClientId=cid) for i in range(p.getNumJoints(body, physicsClientId=cid))]
+        rev = [j for j in joints if j[2] == p.JOINT_REVOLUTE]
+        assert len(rev) == 1
+        assert _angle_deg(rev[0][13], gt.axis) < 3.0  # joint axis in the (world-aligned) link frame
+    finally:
+        p.disconnect(cid)
+
+
+def test_report_html_is_complete(built):
+    _, out, _ = built
+    page = open(os.path.join(out, "report.html")).read()
+    for section in ("Joints", "Joint axes over the object", "Input views", "Part segmentation per state",
+                    "Simulation check", "What degraded", "Timings"):
+        assert section in page, section
+    srcs = re.findall(r'(?:src|href)="([^"]+)"', page)
+    imgs = [s for s in srcs if s.endswith(".png")]
+    assert any(s.startswith("report_files/axes_") for s in imgs) and any(s.startswith("report_files/input_") for s in imgs)
+    assert any(s.startswith("result/renders/") for s in imgs) and any(s.startswith("check/") for s in imgs)
+    for s in srcs:  # every relative link resolves inside the output folder
+        assert not os.path.isabs(s) and os.path.exists(os.path.join(out, s)), s
+    assert "revolute" in page and "door" in page.lower()
+
+
+def test_axis_overlay_projects_the_joint(built):
+    """The axis drawn in the report lies where the camera sees the ground-truth hinge."""
+    from gear.cli.build_report import clip_segment, project
+    from gear.io import load_scene
+
+    scene, out, _ = built
+    sc = load_scene(scene)
+    cam = sc.states[0].train.cameras[0]
+    gt = _gt_axis(scene)
+    o, d = np.asarray(gt.origin), np.asarray(gt.axis)
+    uv = clip_segment(cam, o - 0.1 * d, o + 0.1 * d, near=1e-6)
+    uv_o, z = project(cam, o[None])
+    assert z[0] > 0 and np.allclose(0.5 * (uv[0] + uv[1]), uv_o[0], atol=1.0)
+    behind = cam.center - 2.0 * cam.c2w[:3, 2]  # a point behind the camera is clipped away
+    assert clip_segment(cam, behind, behind - cam.c2w[:3, 2], near=1e-6) is None
+
+
+def test_settings_toml_repeats_the_run(built):
+    """settings.toml is a preset holding every effective field: loading it gives the same settings."""
+    from gear.cli.build import resolve_settings
+
+    _, out, _ = built
+    saved = json.load(open(os.path.join(out, "settings.json")))
+    again = resolve_settings(os.path.join(out, "settings.toml"), [], saved["run"]["seed"], None, "cpu")
+    assert json.loads(json.dumps(again.sections())) == saved["settings"]
+    assert saved["run"]["sets"] == CUT[1::2] and saved["settings"]["em"]["iterations"] == 200
+
+
+def test_export_is_deterministic(built, tmp_path):
+    """Cheap determinism check: re-exporting the built result gives byte-identical URDF / MJCF."""
+    from twin.export import export
+    from twin.from_result import result_to_object
+    from gear.cli.build import resolve_settings
+    from gear.io.result import load_result
+
+    _, out, _ = built
+    saved = json.load(open(os.path.join(out, "settings.json")))
+    eff = resolve_settings(os.path.join(out, "settings.toml"), [], saved["run"]["seed"], None, "cpu")
+    rdir = os.path.join(out, "result")
+    obj = result_to_object(load_result(rdir), rdir, eff.export.limit_margin, eff.export.name)
+    import dataclasses
+
+    obj = dataclasses.replace(obj, meta={**obj.meta, "result_dir": rdir})
+    export(obj, str(tmp_path / "again"), eff.export)
+    for f in ("asset.urdf", "asset.xml"):
+        assert open(os.path.join(out, f), "rb").read() == open(tmp_path / "again" / f, "rb").read(), f
+
+
+@pytest.mark.slow
+def test_build_is_deterministic(built, tmp_path):
+    """Same input, preset and seed: bitwise-equal joints and identical asset files (CPU)."""
+    scene, out, _ = built
+    out2 = str(tmp_path / "out2")
+    res = invoke(build_args(scene, out2))
+    assert res.exit_code in (0, 1), res.output
+    j1 = json.load(open(os.path.join(out, "result/result.json")))["joints"]
+    j2 = json.load(open(os.path.join(out2, "result/result.json")))["joints"]
+    assert j1 == j2
+    for f in ("asset.urdf", "asset.xml"):
+        assert open(os.path.join(out, f), "rb").read() == open(os.path.join(out2, f), "rb").read(), f
