@@ -118,31 +118,43 @@ def run(files, obj_dir: str, setup, settings, checks: list[Check], messages: lis
     except Exception as e:  # SceneError lists every problem of the capture
         checks.append(flag("observed", "capture", False, f"cannot load the capture {obj_dir}: {e}"))
         return {}, []
-    per_view, images = {}, []
+    picked = {}
     for s, st in enumerate(scene.states):
-        name = st.name
-        if name not in setup.q:
-            checks.append(flag("observed", f"{name}/render", False, f"the asset carries no joint values for {name!r}"))
+        if st.name not in setup.q:
+            checks.append(flag("observed", f"{st.name}/render", False, f"the asset carries no joint values for {st.name!r}"))
             continue
-        rows, views, imgs = compare_state(files, scene, s, setup, settings, out_dir)
+        cams, rgb, alpha, depth, names = select_views(scene, s, settings.views, settings.max_views)
+        if not cams:
+            checks.append(flag("observed", f"{st.name}/views", False, f"the capture has no {settings.views} views"))
+            continue
+        cams = [in_asset_frame(c, files.world_from_capture, settings.render_scale) for c in cams]
+        picked[st.name] = (cams, rgb, alpha, depth, names)
+    sims = render_states(files.mjcf, picked, setup, checks)
+    per_view, images = {}, []
+    for state, sim in sims.items():
+        rows, per_view[state], imgs = compare_state(state, picked[state], sim, setup, settings, out_dir)
         checks.extend(rows)
-        per_view[name] = views
         images += imgs
     return per_view, images
 
 
-def compare_state(files, scene, s: int, setup, settings, out_dir):
-    from sim_checks.render import render_asset
+def render_states(mjcf: str, picked: dict, setup, checks: list[Check]) -> dict:
+    """State -> rendered views, all states in one batch (one compiled model and GL context)."""
+    from sim_checks.render import RenderJob, render_jobs
 
-    state = scene.state(s).name
-    cams, rgb, alpha, depth, names = select_views(scene, s, settings.views, settings.max_views)
-    if not cams:
-        return [flag("observed", f"{state}/views", False, f"the capture has no {settings.views} views for {state}")], [], []
-    cams = [in_asset_frame(c, files.world_from_capture, settings.render_scale) for c in cams]
+    if not picked:
+        return {}
     try:
-        sims = render_asset(files.mjcf, cams, setup.q[state], part_names=list(setup.parts))
+        out = render_jobs(mjcf, [RenderJob(v[0], setup.q[s]) for s, v in picked.items()], part_names=list(setup.parts))
     except Exception as e:
-        return [flag("observed", f"{state}/render", False, f"rendering the asset failed: {e}")], [], []
+        checks.extend(flag("observed", f"{s}/render", False, f"rendering the asset failed: {e}") for s in picked)
+        return {}
+    return dict(zip(picked, out))
+
+
+def compare_state(state: str, picked, sims, setup, settings, out_dir):
+    """Rows, per-view numbers and images of one state."""
+    cams, rgb, alpha, depth, names = picked
     views, obs_all = [], []
     for i, (cam, sim) in enumerate(zip(cams, sims)):
         obs = resize_obs(rgb[i], alpha[i], depth[i], cam.width, cam.height)

@@ -66,16 +66,24 @@ def _rotate(v: np.ndarray, deg: float) -> np.ndarray:
     return v * np.cos(t) + np.cross(perp, v) * np.sin(t)
 
 
-def _gt_result(obj, out: str) -> str:
-    """An ArticulationResult holding the GT model's own motion (the 'reconstruction' of a GT export)."""
-    from gear.io.result import ArticulationResult, JointResult, PartResult, save_result
+def _gt_result(obj, out: str, meshes: bool = False) -> str:
+    """An ArticulationResult holding the GT model's own motion (the 'reconstruction' of a GT export); with
+    ``meshes``, named and laid out as reconstruction writes it (static / dynamic_i + parts/*.ply)."""
+    from gear.io.result import ArticulationResult, JointResult, PartResult, mesh_relpath, save_result
 
     joints = tuple(JointResult(j.child, j.type, tuple(j.axis), tuple(j.origin), dict(j.state_values),
                                tuple(map(tuple, j.transform(j.state_values["end"]) @ np.linalg.inv(
                                    j.transform(j.state_values["start"])))))
                    for j in obj.joints)
-    parts = tuple(PartResult(i, p.name) for i, p in enumerate(obj.parts))
-    save_result(ArticulationResult("start", parts, joints), out)
+    if not meshes:
+        parts = tuple(PartResult(i, p.name) for i, p in enumerate(obj.parts))
+        save_result(ArticulationResult("start", parts, joints), out)
+        return out
+    parts = tuple(PartResult(i, "static" if i == 0 else f"dynamic_{i}", meshes={s: mesh_relpath(i, s) for s in obj.states})
+                  for i in range(len(obj.parts)))
+    posed = {s: obj.posed_meshes(s) for s in obj.states}
+    save_result(ArticulationResult("start", parts, joints, source="test"), out,
+                {(i, s): posed[s][i] for i in range(len(obj.parts)) for s in obj.states})
     return out
 
 
@@ -224,6 +232,37 @@ def test_gt_result_reference_passes(cabinet):
     assert report.reference.startswith("result:")
     assert all(c.passed for c in report.checks if c.group in ("kinematics", "agreement", "load", "physics"))
     assert not report.passed and _failed(report) == {"capture"}  # no capture given: that is a failure
+
+
+def test_asset_exported_from_a_result_is_checked_against_its_motion(cabinet, tmp_path):
+    """twin.from_result -> export records the result folder; validate finds it and holds the links to the
+    result's part transforms, so a result whose motion the joint cannot reproduce fails kinematics."""
+    from twin.from_result import load_articulated
+
+    obj, obs, _, _ = cabinet
+    rdir = _gt_result(obj, str(tmp_path / "result"), meshes=True)
+    asset = export_gt(load_articulated(rdir), str(tmp_path / "asset"))
+    report = validate(asset, obs, FAST)
+    assert report.reference == f"result:{rdir}", report.reference
+    assert report.passed, report.summary()
+    d = json.load(open(os.path.join(rdir, "result.json")))  # a motion with a 5 deg wobble off the hinge
+    j = obj.joints[0]
+    wobble = np.eye(4)
+    wobble[:3, :3] = _axis_angle(_rotate(j.axis, 90.0), 5.0)
+    d["joints"][0]["transform"] = (wobble @ np.asarray(d["joints"][0]["transform"])).tolist()
+    json.dump(d, open(os.path.join(rdir, "result.json"), "w"))
+    report = validate(asset, obs, FAST)
+    failed = _failed(report)
+    assert {"mujoco-mjcf/qpos/rot", "pybullet-urdf/qpos/rot"} <= failed
+    assert report.get("mujoco-mjcf/qpos/rot").value == pytest.approx(5.0, abs=0.01)
+    assert not [c for c in report.failures if c.group in ("observed", "load", "physics", "agreement")]
+
+
+def _axis_angle(axis, deg):
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    t = np.radians(deg)
+    return np.eye(3) + np.sin(t) * K + (1 - np.cos(t)) * K @ K
 
 
 def test_unstable_joint_fails_physics(cabinet, tmp_path):
