@@ -243,3 +243,113 @@ def test_scale_free_defaults_simulate_at_any_size(tmp_path, name, scale):
             assert np.isfinite(q) and lo - 0.02 * (hi - lo) <= q <= hi + 0.02 * (hi - lo)
     finally:
         pb.disconnect(cid)
+
+
+def _visual_points(model, data, body: int) -> np.ndarray:
+    """[N, 3] world positions of the visual-mesh vertices of one body."""
+    pts = []
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] == body and model.geom_group[g] == 2:
+            m = model.geom_dataid[g]
+            v = model.mesh_vert[model.mesh_vertadr[m]: model.mesh_vertadr[m] + model.mesh_vertnum[m]]
+            pts.append(v @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g])
+    return np.concatenate(pts)
+
+
+def chain_object():
+    """base -> arm (revolute about x) -> slider (prismatic along the arm): a two-level tree."""
+    import trimesh
+
+    base = trimesh.creation.box(bounds=[[-0.2, -0.2, 0.0], [0.2, 0.2, 0.1]])
+    arm = trimesh.creation.box(bounds=[[-0.05, -0.05, 0.1], [0.05, 0.05, 0.6]])
+    sl = trimesh.creation.box(bounds=[[-0.08, -0.08, 0.3], [0.08, 0.08, 0.4]])
+    from twin.model import ArticulatedObject, Joint, Part
+
+    ax = np.array([1.0, 1.0, 0.0]) / np.sqrt(2)
+    joints = (Joint("arm_hinge", "revolute", 0, 1, ax, np.array([0.0, 0.0, 0.1]), (-1.0, 1.0), {"start": 0.0, "end": 0.7}),
+              Joint("slider_slide", "prismatic", 1, 2, np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 0.35]), (-0.1, 0.2),
+                    {"start": 0.0, "end": 0.15}))
+    return ArticulatedObject("chain", (Part("base", base), Part("arm", arm), Part("slider", sl)), joints)
+
+
+@pytest.mark.parametrize("name", list(procedural.NAMES) + ["chain"])
+def test_posed_geometry_matches_model_in_mujoco_and_pybullet(exported, tmp_path, name):
+    """At keyframe 'end', every body's visual vertices in MuJoCo and every link frame in PyBullet sit
+    where ArticulatedObject.part_transforms('end') puts them."""
+    import mujoco
+    import pybullet as pb
+
+    if name == "chain":
+        obj = chain_object()
+        paths = export(obj, str(tmp_path / "chain"), FAST)
+    else:
+        obj, paths = exported[name]
+    model = mujoco.MjModel.from_xml_path(paths.mjcf)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("end").id)
+    mujoco.mj_kinematics(model, data)
+    posed = obj.posed_meshes("end")
+    Ts = obj.part_transforms("end")
+    pos = {0: np.zeros(3), **{j.child: np.asarray(j.origin, float) for j in obj.joints}}
+    for i, part in enumerate(obj.parts):
+        b = model.body(part.name).id
+        got = _visual_points(model, data, b)
+        np.testing.assert_allclose(got.min(0), posed[i].vertices.min(0), atol=1e-6)
+        np.testing.assert_allclose(got.max(0), posed[i].vertices.max(0), atol=1e-6)
+        frame = Ts[i][:3, :3] @ pos[i] + Ts[i][:3, 3]  # body frame origin = pivot, moved with the part
+        np.testing.assert_allclose(data.xpos[b], frame, atol=1e-6)
+        np.testing.assert_allclose(data.xmat[b].reshape(3, 3), Ts[i][:3, :3], atol=1e-6)
+    cid = pb.connect(pb.DIRECT)
+    try:
+        body = pb.loadURDF(paths.urdf, useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+        idx = {pb.getJointInfo(body, k, physicsClientId=cid)[12].decode(): k for k in range(pb.getNumJoints(body, physicsClientId=cid))}
+        for j in obj.joints:
+            pb.resetJointState(body, idx[obj.parts[j.child].name], j.state_values["end"], physicsClientId=cid)
+        for i, part in enumerate(obj.parts[1:], start=1):
+            st = pb.getLinkState(body, idx[part.name], computeForwardKinematics=True, physicsClientId=cid)
+            frame = Ts[i][:3, :3] @ pos[i] + Ts[i][:3, 3]
+            np.testing.assert_allclose(st[4], frame, atol=1e-5)
+            R = np.asarray(pb.getMatrixFromQuaternion(st[5])).reshape(3, 3)
+            np.testing.assert_allclose(R, Ts[i][:3, :3], atol=1e-5)
+    finally:
+        pb.disconnect(cid)
+
+
+def test_self_collision_flag_controls_sibling_excludes(tmp_path):
+    import mujoco
+
+    obj = procedural.make("drawers_flush", seed=0)
+    off = mujoco.MjModel.from_xml_path(export(obj, str(tmp_path / "off"), FAST).mjcf)
+    on = mujoco.MjModel.from_xml_path(export(obj, str(tmp_path / "on"), ExportSettings(collision="components",
+                                                                                       self_collision=True)).mjcf)
+    # three drawers: 3 sibling pairs, excluded unless self_collision; the 3 base-drawer pairs are always
+    # excluded (the base is welded to the world, so MuJoCo's parent filter does not cover them)
+    assert off.nexclude == 6 and on.nexclude == 3
+
+
+def test_visual_budget_decimates_and_keeps_texture(tmp_path):
+    import trimesh
+    from PIL import Image
+
+    from twin.model import ArticulatedObject, Joint, Part
+
+    ball = trimesh.creation.icosphere(subdivisions=4, radius=0.2)  # 5120 faces
+    ball.apply_translation([0, 0, 0.5])
+    uv = (ball.vertices[:, :2] - ball.vertices[:, :2].min(0)) / np.ptp(ball.vertices[:, :2], axis=0)
+    ball.visual = trimesh.visual.TextureVisuals(uv=uv, image=Image.fromarray(np.full((8, 8, 3), 90, np.uint8)))
+    base = trimesh.creation.box(bounds=[[-0.3, -0.3, 0], [0.3, 0.3, 0.2]])
+    j = Joint("ball_slide", "prismatic", 0, 1, np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 0.5]), (0.0, 0.1),
+              {"start": 0.0, "end": 0.1})
+    obj = ArticulatedObject("ball", (Part("base", base), Part("ball", ball)), (j,))
+    paths = export(obj, str(tmp_path / "b"), ExportSettings(collision="convex_hull", max_visual_faces=800))
+    rep = paths.report["parts"]["ball"]
+    assert rep["input_faces"] == 5120 and rep["visual_faces"] <= 800 and rep["textured"]
+    assert rep["hulls"] == 1
+
+
+def test_invalid_settings_are_reported_together(tmp_path):
+    obj = procedural.make("laptop", seed=0)
+    with pytest.raises(ValueError) as e:
+        export(obj, str(tmp_path / "x"), ExportSettings(collision="vhacd", density=-1.0, max_ch_vertex=2))
+    msg = str(e.value)
+    assert "collision" in msg and "density" in msg and "max_ch_vertex" in msg
