@@ -199,3 +199,14 @@ def test_cli_defaults_under_60s(tmp_path):
     subprocess.run([exe, "synth", "cabinet_door", "-o", str(tmp_path / "x")], check=True,
                    env={**os.environ, "MUJOCO_GL": "egl"})
     assert time.perf_counter() - t < 60
+
+
+def test_deterministic_with_seed(tmp_path):
+    s = SynthSettings(views=2, test_views=0, res=32, seed=4, noise="realistic", regions=True)
+    a, b = (load_scene(synthesize("drawer", str(tmp_path / k), s).out_dir) for k in "ab")
+    c = load_scene(synthesize("drawer", str(tmp_path / "c"), SynthSettings(views=2, test_views=0, res=32, seed=5)).out_dir)
+    for s_ in range(2):
+        x, y = a.state(s_).train, b.state(s_).train
+        assert np.array_equal(x.depth, y.depth) and np.array_equal(x.rgb, y.rgb) and np.array_equal(x.regions, y.regions)
+        assert all(np.array_equal(p.c2w, q.c2w) for p, q in zip(x.cameras, y.cameras))
+        assert not np.allclose(x.cameras[0].c2w, c.state(s_).train.cameras[0].c2w)
