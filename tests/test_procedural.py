@@ -96,6 +96,17 @@ def test_materials_and_params():
         procedural.make("cabinet_door", bogus=1)
     with pytest.raises(ValueError, match="material"):
         procedural.make("cabinet_door", material="shiny")
+    for bad in (dict(open_deg=-10), dict(open_deg=0), dict(open_deg=200)):
+        with pytest.raises(ValueError, match="open_deg"):
+            procedural.make("cabinet_door", **bad)
+    with pytest.raises(ValueError, match="plinth|90"):
+        procedural.make("oven", open_deg=120)
+    with pytest.raises(ValueError, match="open_frac"):
+        procedural.make("drawer", open_frac=0.9)
+    wide = procedural.make("cabinet_door", open_deg=175)
+    assert wide.joints[0].limits[1] <= np.pi + 1e-12
+    assert overlap_fraction(wide, "end") < 0.002
+    assert overlap_fraction(procedural.make("laptop", start_deg=0, end_deg=180), "end") < 0.002
     with pytest.raises(KeyError, match="available"):
         procedural.make("spaceship")
 

@@ -144,7 +144,7 @@ def side_door(b: _Builder, name: str, x0, x1, z0, z1, yf, hinge: str, angle: flo
     solids += handle([free, yb - td, z0 + 0.5 * (z1 - z0)], min(0.3 * (z1 - z0), 0.25), vertical=True)
     i = b.part(name, solids)
     axis = EZ if hinge == "right" else -EZ
-    b.revolute(f"{name}_hinge", i, axis, [hx, yb, z0], 0.0, angle, hi=angle + np.radians(15))
+    b.revolute(f"{name}_hinge", i, axis, [hx, yb, z0], 0.0, angle, hi=max(angle, min(angle + np.radians(15), np.pi)))
 
 
 def drawer(b: _Builder, name: str, x0, x1, z0, z1, yf, depth: float, pull: float, gap: float = G):
@@ -163,13 +163,24 @@ def drawer(b: _Builder, name: str, x0, x1, z0, z1, yf, depth: float, pull: float
     b.prismatic(f"{name}_slide", i, -EY, 0.0, pull, hi=0.6 * depth)
 
 
-def _deg(b: _Builder, lo: float, hi: float, value) -> float:
-    """Opening angle in radians: ``value`` degrees when given, else drawn from [lo, hi] degrees."""
-    return float(np.radians(value if value is not None else b.rng.uniform(lo, hi)))
+def _deg(b: _Builder, lo: float, hi: float, value, name: str = "open_deg", max_deg: float = 180.0,
+         allow_zero: bool = False) -> float:
+    """Angle in radians: ``value`` degrees when given (checked against (0, max_deg]), else drawn from
+    [lo, hi] degrees."""
+    if value is None:
+        return float(np.radians(b.rng.uniform(lo, hi)))
+    if not (0.0 <= value <= max_deg) or (value == 0.0 and not allow_zero):
+        raise ValueError(f"{b.name}: {name}={value} outside {'[' if allow_zero else '('}0, {max_deg:g}] degrees")
+    return float(np.radians(value))
 
 
-def _frac(b: _Builder, lo: float, hi: float, value) -> float:
-    return float(value if value is not None else b.rng.uniform(lo, hi))
+def _frac(b: _Builder, lo: float, hi: float, value, name: str = "open_frac") -> float:
+    """Pull-out fraction of the drawer depth: ``value`` when given (checked against (0, 0.6]), else drawn."""
+    if value is None:
+        return float(b.rng.uniform(lo, hi))
+    if not 0.0 < value <= 0.6:
+        raise ValueError(f"{b.name}: {name}={value} outside (0, 0.6] of the drawer depth")
+    return float(value)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -197,8 +208,11 @@ def _laptop(b: _Builder, start_deg: float | None = None, end_deg: float | None =
     b.part("base", [box([-W / 2, -D / 2, 0], [W / 2, D / 2, tb]), kb])
     zh = tb + 0.006 + G
     lid = b.part("lid", [box([-W / 2, -D / 2, zh], [W / 2, D / 2, zh + tl])])
-    start, end = _deg(b, 15, 35, start_deg), _deg(b, 95, 120, end_deg)
-    b.revolute("lid_hinge", lid, -EX, [0.0, D / 2, zh], start, end, lo=0.0, hi=np.radians(135))
+    start = _deg(b, 15, 35, start_deg, "start_deg", allow_zero=True)
+    end = _deg(b, 95, 120, end_deg, "end_deg")
+    if start == end:
+        raise ValueError(f"laptop: start_deg and end_deg are equal ({end_deg}): the lid would not move")
+    b.revolute("lid_hinge", lid, -EX, [0.0, D / 2, zh], start, end, lo=0.0, hi=max(np.radians(135), start, end))
 
 
 def _fridge(b: _Builder, top_deg: float | None = None, bottom_deg: float | None = None):
@@ -210,8 +224,8 @@ def _fridge(b: _Builder, top_deg: float | None = None, bottom_deg: float | None 
         z = T + f * (zs - T)
         base.append(box([-W / 2 + T, -D / 2 + 0.05, z - 0.006], [W / 2 - T, D / 2 - T, z + 0.006]))
     b.part("base", base)
-    side_door(b, "freezer_door", -W / 2, W / 2, zs + G, H, -D / 2, hinge, _deg(b, 50, 80, top_deg), td=0.04)
-    side_door(b, "fridge_door", -W / 2, W / 2, 0.0, zs - G, -D / 2, hinge, _deg(b, 70, 100, bottom_deg), td=0.04)
+    side_door(b, "freezer_door", -W / 2, W / 2, zs + G, H, -D / 2, hinge, _deg(b, 50, 80, top_deg, "top_deg"), td=0.04)
+    side_door(b, "fridge_door", -W / 2, W / 2, 0.0, zs - G, -D / 2, hinge, _deg(b, 70, 100, bottom_deg, "bottom_deg"), td=0.04)
 
 
 def _oven(b: _Builder, open_deg: float | None = None):
@@ -227,7 +241,7 @@ def _oven(b: _Builder, open_deg: float | None = None):
     yb, z0, z1, td = -D / 2 - G, 0.5 * kick, H - hp - G, 0.04
     door = [box([-W / 2, yb - td, z0], [W / 2, yb, z1])] + handle([0.0, yb - td, z1 - 0.06], 0.5 * W)
     i = b.part("door", door)
-    angle = _deg(b, 70, 90, open_deg)
+    angle = _deg(b, 70, 90, open_deg, max_deg=90.0)  # beyond 90° the door would swing into the plinth
     b.revolute("door_hinge", i, EX, [0.0, yb, z0], 0.0, angle, hi=np.radians(95))
 
 
@@ -242,7 +256,8 @@ def _washer(b: _Builder, open_deg: float | None = None):
     yb = -D / 2 - 0.01 - G
     door = [cylinder([0.0, yb - td / 2, zc], r, td, EY, 40)] + handle([-0.7 * r, yb - td, zc], 0.12, vertical=True)
     i = b.part("door", door)
-    b.revolute("door_hinge", i, EZ, [r, yb, zc], 0.0, _deg(b, 60, 95, open_deg), hi=np.radians(110))
+    angle = _deg(b, 60, 95, open_deg)
+    b.revolute("door_hinge", i, EZ, [r, yb, zc], 0.0, angle, hi=max(np.radians(110), angle))
 
 
 def _table_drawers(b: _Builder):
@@ -327,8 +342,9 @@ NAMES: tuple[str, ...] = tuple(_OBJECTS)
 
 
 def describe(name: str) -> str:
-    """One-line description of a procedural object."""
-    return _lookup(name)[1]
+    """One-line description of a procedural object and its specific parameters (see ``params_of``)."""
+    params = list(params_of(name))
+    return _lookup(name)[1] + (f" [params: {', '.join(params)}]" if params else "")
 
 
 def params_of(name: str) -> dict:
