@@ -10,7 +10,7 @@ with y up (OpenGL axes), so its world orientation is ``c2w_cv @ diag(1, -1, -1)`
 2·atan(H / 2fy); MuJoCo's depth readout (mujoco.Renderer, reverse-Z buffer linearised with the
 projection's near/far) is eye-space z, i.e. already z-depth, not ray length.
 
-Run headless with ``MUJOCO_GL=egl``.
+Runs headless: ``MUJOCO_GL`` defaults to ``egl`` when this module is imported before mujoco.
 """
 from __future__ import annotations
 
@@ -25,6 +25,7 @@ import numpy as np
 from gear.io.types import Camera
 
 log = logging.getLogger(__name__)
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless by default; takes effect if mujoco is not imported yet
 _CAM = "_gear_render_cam"
 _LIGHTS = ("_gear_key_light", "_gear_fill_light")
 _LIGHT_DIRS = ((-0.4, 0.6, -1.0), (0.6, 0.3, -0.4))
