@@ -176,6 +176,7 @@ def validate(asset, obj_dir: str | None = None, settings: CheckSettings = CheckS
     files = resolve_asset(asset)
     loaded = load_all(files, checks, settings.pybullet_timestep)
     messages = list(loaded.messages)
+    messages += [f"export degraded: {d}" for d in (files.export_report or {}).get("degraded", [])]
     timings["load"] = time.perf_counter() - t0
     setup = kinematics.setup(files, loaded, result, checks, messages)
     if setup is not None:
