@@ -119,37 +119,36 @@ def region_map(part_ids: np.ndarray, depth: np.ndarray, cam: Camera, min_frac: f
                rng: np.random.Generator) -> np.ndarray:
     """[H, W] int32 region ids (0 = background) over-segmenting parts: connected pixels of one part
     whose surface normals (from the depth map) point to the same of 6 world axis directions — a face
-    or panel, much like SAM's fine regions. Small fragments join the nearest region of their part.
-    Ids are shuffled per view (no meaning across views, as with SAM)."""
+    or panel, much like SAM's fine regions. Fragments below ``min_frac`` of the image join the
+    nearest region of their own part. Ids are shuffled per view (no meaning across views, as SAM)."""
     from scipy import ndimage
+    from skimage.measure import label
 
     pts = cam.backproject(depth)  # [H, W, 3] world
     n = np.cross(np.gradient(pts, axis=1), np.gradient(pts, axis=0))  # [H, W, 3]
     dirs = np.concatenate([np.eye(3), -np.eye(3)])  # [6, 3]
-    cls = np.argmax(n @ dirs.T, axis=-1)  # [H, W]
-    out = np.zeros(part_ids.shape, np.int32)
-    next_id, min_px = 1, max(4, int(min_frac * part_ids.size))
-    for p in np.unique(part_ids[part_ids >= 0]):
-        in_part = part_ids == p
-        labels = np.zeros(part_ids.shape, np.int32)
-        for c in range(6):
-            lab, k = ndimage.label(in_part & (cls == c))
-            sizes = np.bincount(lab.ravel(), minlength=k + 1)[1:]  # [k]
-            big = np.nonzero(sizes >= min_px)[0]
-            lut = np.zeros(k + 1, np.int32)
-            lut[big + 1] = next_id + np.arange(len(big))
-            next_id += len(big)
-            labels = np.where(lab > 0, lut[lab], labels)
-        if not labels[in_part].any():  # only fragments: the visible part is one region
-            labels[in_part] = next_id
-            next_id += 1
-        hole = in_part & (labels == 0)
-        if hole.any():
-            _, idx = ndimage.distance_transform_edt(labels == 0, return_indices=True)
-            labels[hole] = labels[idx[0][hole], idx[1][hole]]
-        out[in_part] = labels[in_part]
-    perm = np.concatenate([[0], 1 + rng.permutation(next_id - 1)]).astype(np.int32)
-    return perm[out]
+    fg = part_ids >= 0
+    key = np.where(fg, part_ids * 6 + np.argmax(n @ dirs.T, axis=-1) + 1, 0)  # [H, W] 0 = background
+    lab = label(key, background=0, connectivity=1)  # [H, W] connected runs of equal (part, direction)
+    sizes = np.bincount(lab.ravel())
+    keep = sizes >= max(4, int(min_frac * part_ids.size))
+    keep[0] = False
+    valid = keep[lab]
+    if valid.any():
+        _, idx = ndimage.distance_transform_edt(~valid, return_indices=True)
+        near = lab[idx[0], idx[1]]  # [H, W] nearest kept region
+        same_part = part_ids[idx[0], idx[1]] == part_ids
+        lab = np.where(valid, lab, np.where(same_part, near, 0))
+    orphan = fg & ~(lab > 0)  # fragments of a part with no kept region nearby: one region per blob
+    if orphan.any():
+        extra = label(np.where(orphan, part_ids + 1, 0), background=0, connectivity=1)
+        lab = np.where(orphan, extra + lab.max(), lab)
+    lab = np.where(fg, lab, 0)
+    ids, inv = np.unique(lab, return_inverse=True)  # ids[0] == 0 (background) when any background
+    dense = inv.reshape(lab.shape) + (0 if ids[0] == 0 else 1)
+    count = len(ids) - (1 if ids[0] == 0 else 0)
+    perm = np.concatenate([[0], 1 + rng.permutation(count)]).astype(np.int32)
+    return perm[dense]
 
 
 def _object(name_or_obj, s: SynthSettings):
