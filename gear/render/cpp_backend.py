@@ -82,7 +82,7 @@ def _load():
             if not cxx:
                 raise RuntimeError("no C++ compiler found (install g++ or set $CXX)")
             lib = ctypes.CDLL(_build(cxx))
-            if lib.gear_raster_abi_version() != 2:
+            if lib.gear_raster_abi_version() != 4:
                 raise RuntimeError("stale C++ render kernel in the cache (ABI mismatch)")
             for name in ("gear_bound_f32", "gear_bound_f64"):
                 getattr(lib, name).restype = ctypes.c_int64
@@ -149,15 +149,15 @@ class _Raster(torch.autograd.Function):
         out_v = vals.new_empty(H, W, D)
         out_d = vals.new_empty(H, W)
         out_T = vals.new_empty(H, W)
+        out_a = vals.new_empty(H, W)
         n_contrib = torch.empty(H, W, dtype=torch.int32)
         geo = (proj.tile_offsets.contiguous(), proj.flat_ids.contiguous(), proj.pix_bbox.contiguous())
         fn = getattr(lib, f"gear_raster_fwd_{_suffix(vals.dtype)}")
         fn(*_common_args(proj, N, D, W, H, s), *map(_ptr, geo), _ptr(M), _ptr(opac), _ptr(vals),
-           _ptr(out_v), _ptr(out_d), _ptr(out_T), _ptr(n_contrib))
+           _ptr(out_v), _ptr(out_d), _ptr(out_T), _ptr(out_a), _ptr(n_contrib))
         ctx.save_for_backward(M, opac, vals, out_T, n_contrib, *geo)
         ctx.meta = (proj, W, H, s)
-        ctx.mark_non_differentiable(out_T)
-        return out_v, out_d, 1.0 - out_T
+        return out_v, out_d, out_a
 
     @staticmethod
     def backward(ctx, g_v, g_d, g_a):
@@ -167,13 +167,13 @@ class _Raster(torch.autograd.Function):
         nt = torch.get_num_threads()
         zeros = lambda t, *shape: torch.zeros(*shape, dtype=vals.dtype) if t is None else t.contiguous()  # noqa: E731
         g_v, g_d, g_a = zeros(g_v, H, W, D), zeros(g_d, H, W), zeros(g_a, H, W)
-        gM = vals.new_zeros(nt, N, 9)
-        gO = vals.new_zeros(nt, N)
-        gV = vals.new_zeros(nt, N, D)
+        gM = vals.new_empty(nt, N, 9)  # per-thread buffers, zeroed and reduced into [0] by the kernel
+        gO = vals.new_empty(nt, N)
+        gV = vals.new_empty(nt, N, D)
         fn = getattr(_load(), f"gear_raster_bwd_{_suffix(vals.dtype)}")
         fn(*_common_args(proj, N, D, W, H, s), *map(_ptr, geo), _ptr(M), _ptr(opac), _ptr(vals),
            _ptr(out_T), _ptr(n_contrib), _ptr(g_v), _ptr(g_d), _ptr(g_a), _ptr(gM), _ptr(gO), _ptr(gV))
-        return gM.sum(0).reshape(N, 3, 3), gO.sum(0), gV.sum(0), None, None, None, None
+        return gM[0].reshape(N, 3, 3), gO[0], gV[0], None, None, None, None
 
 
 def rasterize(proj: Projected, opac: torch.Tensor, vals: torch.Tensor, width: int, height: int,
