@@ -117,10 +117,28 @@ def silhouette_iou(a: np.ndarray, b: np.ndarray, thresh: float = 0.5) -> float:
     return 1.0 if union == 0 else float(np.logical_and(A, B).sum() / union)
 
 
-def depth_mae(d_obs: np.ndarray, d_sim: np.ndarray, a_sim: np.ndarray, thresh: float = 0.5) -> tuple[float, int]:
+def depth_edges(d_sim: np.ndarray, a_sim: np.ndarray, radius: int, jump: float, thresh: float = 0.5) -> np.ndarray:
+    """[H, W] bool: pixels within ``radius`` px of a simulated depth jump larger than ``jump`` (scene units) or
+    of the simulated silhouette's border (background counts as infinitely far)."""
+    import cv2
+
+    if radius <= 0:
+        return np.zeros(d_sim.shape, bool)
+    fg = a_sim > thresh
+    k = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+    far = np.where(fg, d_sim, 1e30).astype(np.float32)  # background: far beyond any jump
+    hi = cv2.dilate(far, k, borderType=cv2.BORDER_REPLICATE)  # window max (1e30 next to background)
+    lo = cv2.erode(far, k, borderType=cv2.BORDER_REPLICATE)  # window min
+    return fg & ~((hi - lo) <= jump)
+
+
+def depth_mae(d_obs: np.ndarray, d_sim: np.ndarray, a_sim: np.ndarray, thresh: float = 0.5,
+              skip: np.ndarray | None = None) -> tuple[float, int]:
     """(mean |d_sim - d_obs|, pixel count) over pixels measured in both: observed depth > 0 and simulated
-    foreground. [H, W] each; NaN when no pixel overlaps."""
+    foreground, minus ``skip`` ([H, W] bool, e.g. ``depth_edges``). [H, W] each; NaN when no pixel overlaps."""
     m = (d_obs > 0) & (a_sim > thresh) & (d_sim > 0)
+    if skip is not None:
+        m &= ~skip
     n = int(m.sum())
     return (float(np.abs(d_sim[m] - d_obs[m]).mean()) if n else float("nan")), n
 

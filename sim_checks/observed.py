@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 
-from sim_checks.compare import depth_mae, error_map, side_by_side, silhouette_iou
+from sim_checks.compare import depth_edges, depth_mae, error_map, side_by_side, silhouette_iou
 from sim_checks.report import Check, bound, flag
 
 log = logging.getLogger(__name__)
@@ -65,14 +65,15 @@ def in_asset_frame(cam, W: np.ndarray, scale: float):
     return Camera(c.width, c.height, c.fx, c.fy, c.cx, c.cy, W @ c.c2w)
 
 
-def compare_view(obs, sim, parts: tuple[str, ...]) -> dict:
-    """Per-view numbers: iou, depth MAE (scene units), per-part depth MAE and pixel counts."""
+def compare_view(obs, sim, parts: tuple[str, ...], edge_px: int = 0, edge_jump: float = np.inf) -> dict:
+    """Per-view numbers: iou, depth MAE (scene units, off depth edges), per-part depth MAE and pixel counts."""
     rgb, alpha, depth = obs
     iou = silhouette_iou(alpha, sim.alpha)
-    mae, n = depth_mae(depth, sim.depth, sim.alpha)
+    skip = depth_edges(sim.depth, sim.alpha, edge_px, edge_jump)
+    mae, n = depth_mae(depth, sim.depth, sim.alpha, skip=skip)
     per_part = {}
     for k, name in enumerate(parts):
-        m = (sim.part_ids == k) & (depth > 0)
+        m = (sim.part_ids == k) & (depth > 0) & ~skip
         if m.sum() >= MIN_PART_PIXELS:
             per_part[name] = float(np.abs(sim.depth[m] - depth[m]).mean())
     return {"iou": iou, "depth_mae": mae, "depth_pixels": n, "part_depth_mae": per_part}
@@ -159,7 +160,8 @@ def compare_state(state: str, picked, sims, setup, settings, out_dir):
     for i, (cam, sim) in enumerate(zip(cams, sims)):
         obs = resize_obs(rgb[i], alpha[i], depth[i], cam.width, cam.height)
         obs_all.append(obs)
-        views.append({"view": names[i], **compare_view(obs, sim, setup.parts)})
+        views.append({"view": names[i], **compare_view(obs, sim, setup.parts, settings.depth_edge_px,
+                                                       settings.depth_edge_jump * setup.diagonal)})
     rows = _state_rows(state, views, names, max(setup.diagonal, 1e-12), settings)
     imgs = write_images(out_dir, state, views, obs_all, sims, setup.diagonal, settings.images_per_state)
     return rows, views, imgs

@@ -45,6 +45,11 @@ class CheckSettings:
     """Smallest mean silhouette IoU (simulated vs observed foreground) per state."""
     depth_tol: float = 0.01
     """Largest mean |simulated - observed depth| per state, over pixels both see (rel); also per part."""
+    depth_edge_px: int = 1
+    """Depth errors skip pixels within this many pixels of a simulated depth discontinuity or of the
+    simulated silhouette's border, where a sub-pixel camera error makes the difference meaningless (0 = none)."""
+    depth_edge_jump: float = 0.02
+    """A depth discontinuity is a jump above this fraction of the diagonal inside that window."""
     views: str = "all"
     """Observed views to compare: 'train', 'test' or 'all'."""
     max_views: int = 0

@@ -158,6 +158,20 @@ def test_every_procedural_gt_export_passes(name, tmp_path):
     _assert_gt_pass(validate(export_gt(make(name), str(tmp_path / "asset")), obs, TIGHT))
 
 
+@pytest.mark.slow
+def test_gt_export_passes_defaults_against_a_realistic_noisy_capture(cabinet, tmp_path):
+    """Depth noise growing with distance, edge dropout, 1 px mask jitter, camera-pose error, a lighting
+    change: a perfect asset still passes the default thresholds at 256 px."""
+    from sim_checks.synth import SynthSettings, synthesize
+
+    _, _, asset, _ = cabinet
+    obs = str(tmp_path / "noisy")
+    synthesize("cabinet_door", obs, SynthSettings(views=8, test_views=1, res=256, seed=0, noise="realistic"))
+    report = validate(asset, obs, CheckSettings())
+    assert report.passed, report.summary()
+    assert report.get("end/iou").value < 0.99  # the noise is really there
+
+
 def test_axis_rotated_5deg_fails(cabinet, tmp_path):
     _, obs, asset, _ = cabinet
 

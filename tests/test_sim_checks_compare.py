@@ -102,3 +102,18 @@ def test_report_verdicts_and_json(tmp_path):
     assert d["passed"] is False and d["checks"][2]["value"] == "nan"
     assert CheckReport("a", "", "mjcf", 1.0, (rows[0], rows[3])).passed
     assert not CheckReport("a", "", "mjcf", 1.0, ()).passed  # no checks run is not a pass
+
+
+def test_depth_edges_mark_jumps_and_silhouette_border_only():
+    from sim_checks.compare import depth_edges
+
+    d = np.zeros((8, 8), np.float32)
+    a = np.zeros((8, 8), np.float32)
+    a[1:7, 1:7] = 1
+    d[1:7, 1:4], d[1:7, 4:7] = 1.0, 1.5  # a 0.5 step between columns 3 and 4
+    e = depth_edges(d, a, 1, jump=0.1)
+    assert e[3, 3] and e[3, 4] and not e[3, 2] and not e[3, 5]  # both sides of the step
+    assert e[1, 2] and e[3, 1]  # next to the background
+    assert not e[0, 0]  # background itself is never a depth pixel
+    assert not depth_edges(d, a, 1, jump=1.0)[3, 3]  # a step below the jump threshold is surface
+    assert not depth_edges(d, a, 0, jump=0.1).any()
