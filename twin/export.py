@@ -44,11 +44,11 @@ class ExportSettings:
     """Vertex cap per hull (MuJoCo / PyBullet collide faster with small hulls)."""
     coacd_preprocess_resolution: int = 30
     """CoACD manifold pre-processing voxel resolution."""
-    coacd_resolution: int = 1000
+    coacd_resolution: int = 500
     """CoACD surface sampling resolution for the concavity metric."""
-    coacd_mcts_iterations: int = 60
+    coacd_mcts_iterations: int = 20
     """CoACD MCTS iterations per cut (150 is CoACD's default; lower is faster)."""
-    coacd_mcts_nodes: int = 15
+    coacd_mcts_nodes: int = 10
     """CoACD MCTS child nodes per search step."""
     coacd_mcts_max_depth: int = 2
     """CoACD MCTS search depth."""
@@ -58,6 +58,9 @@ class ExportSettings:
     coacd_max_faces: int = 4000
     """Part meshes with more faces are decimated to this many before CoACD (speed; the hulls are
     coarse anyway)."""
+    coacd_workers: int = 1
+    """CoACD processes run at once (one part each); raise it on machines with spare cores (the time
+    limit is wall-clock, so oversubscribed cores make fallbacks likelier)."""
     coacd_threads: int = 1
     """OpenMP threads given to each CoACD process."""
     seed: int = 0
@@ -210,6 +213,8 @@ def validate_settings(s: ExportSettings) -> None:
             p.append(f"{name}={getattr(s, name)!r} must be >= 0")
     if s.total_mass is not None and not s.total_mass > 0:
         p.append(f"total_mass={s.total_mass!r} must be > 0 (or None)")
+    if s.coacd_workers < 1 or s.coacd_threads < 1:
+        p.append("coacd_workers and coacd_threads must be >= 1")
     if s.max_visual_faces < 4 or s.coacd_max_faces < 4:
         p.append("max_visual_faces and coacd_max_faces must be >= 4")
     if s.max_ch_vertex != -1 and s.max_ch_vertex < 4:
@@ -255,24 +260,40 @@ def _dfs_order(obj: ArticulatedObject) -> list[int]:
     return order
 
 
-def _part_asset(obj, i, pos, T, assets, settings, report) -> tuple[PartAsset, object]:
+def _body_mesh(obj: ArticulatedObject, i: int, pos: np.ndarray, T: np.ndarray):
+    """Part i's mesh in its body frame (world -> asset world ``T`` -> minus the body origin ``pos``)."""
+    M = np.eye(4)
+    M[:3, 3] = -pos
+    mesh = obj.parts[i].mesh.copy()
+    mesh.apply_transform(M @ T)
+    return mesh
+
+
+def _collisions(obj: ArticulatedObject, meshes: dict, settings: ExportSettings) -> dict:
+    """part index -> CollisionResult; CoACD parts run concurrently (``coacd_workers`` processes), each
+    with its own time limit."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from twin.collision import part_collision
+
+    workers = max(1, int(settings.coacd_workers)) if settings.collision == "coacd" else 1
+    with ThreadPoolExecutor(max_workers=workers) as pool:  # threads only wait on the CoACD processes
+        futures = {i: pool.submit(part_collision, m, settings, obj.parts[i].name) for i, m in meshes.items()}
+        return {i: f.result() for i, f in futures.items()}
+
+
+def _part_asset(obj, i, pos, mesh, col, assets, settings, report) -> tuple[PartAsset, object]:
     """Write one part's meshes; returns its PartAsset (mass from density) and its body-frame mesh."""
     import time
 
-    from twin.collision import part_collision
     from twin.inertia import part_inertial
     from twin.meshes import clean_mesh, decimate, write_obj_plain, write_visual
 
     t0 = time.perf_counter()
     part = obj.parts[i]
-    M = np.eye(4)
-    M[:3, 3] = -pos
-    mesh = part.mesh.copy()
-    mesh.apply_transform(M @ T)  # world -> body frame
     n_in = len(mesh.faces)
     vis = decimate(clean_mesh(mesh), settings.max_visual_faces, settings.seed)
     pieces = write_visual(vis, assets, f"{part.name}_visual", settings.max_materials, settings.bake_cell_px)
-    col = part_collision(mesh, settings, part.name)
     files = []
     for k, h in enumerate(col.hulls):
         files.append(f"{part.name}_collision_{k}.obj")
@@ -289,6 +310,7 @@ def _part_asset(obj, i, pos, T, assets, settings, report) -> tuple[PartAsset, ob
         "textured": any(p.texture_file for p in pieces), "collision": col.method, "hulls": len(col.hulls),
         "mass": inert.mass, "volume": inert.volume, "mass_source": inert.source,
         "body_pos": pos.tolist(), "seconds": round(time.perf_counter() - t0, 3),
+        "collision_seconds": round(col.seconds, 3),
     }
     parent = obj.joint_of(i)
     pa = PartAsset(part.name, None if parent is None else obj.parts[parent.parent].name, pos, tuple(pieces),
@@ -323,7 +345,9 @@ def build_layout(obj: ArticulatedObject, assets: str, settings: ExportSettings) 
     pos = {0: np.zeros(3)}
     for j in obj.joints:
         pos[j.child] = (T @ np.append(np.asarray(j.origin, np.float64), 1.0))[:3]
-    built = {i: _part_asset(obj, i, pos[i], T, assets, settings, report) for i in order}
+    meshes = {i: _body_mesh(obj, i, pos[i], T) for i in order}
+    cols = _collisions(obj, meshes, settings)
+    built = {i: _part_asset(obj, i, pos[i], meshes[i], cols[i], assets, settings, report) for i in order}
     masses = {i: built[i][0].mass for i in order}
     if settings.total_mass is not None:
         scale = float(settings.total_mass) / sum(masses.values())
