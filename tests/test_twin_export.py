@@ -353,3 +353,41 @@ def test_invalid_settings_are_reported_together(tmp_path):
         export(obj, str(tmp_path / "x"), ExportSettings(collision="vhacd", density=-1.0, max_ch_vertex=2))
     msg = str(e.value)
     assert "collision" in msg and "density" in msg and "max_ch_vertex" in msg
+
+
+def test_reconstruction_like_mesh_exports_and_loads(tmp_path):
+    """A TSDF-like part (holes, inconsistent winding, random vertex colours) still exports: mass from
+    the hull, colours baked to a texture, MuJoCo compiles it and PyBullet loads it silently."""
+    import mujoco
+    import pybullet as pb
+    import trimesh
+
+    from twin.model import ArticulatedObject, Joint, Part
+
+    rng = np.random.default_rng(0)
+    s = trimesh.creation.icosphere(subdivisions=3, radius=0.2)
+    s.apply_translation([0, 0, 0.5])
+    F = s.faces.copy()
+    flip = rng.random(len(F)) < 0.5
+    F[flip] = F[flip][:, ::-1]
+    soup = trimesh.Trimesh(s.vertices, F[rng.random(len(F)) > 0.1], process=False)
+    soup.visual = trimesh.visual.ColorVisuals(soup, vertex_colors=rng.integers(0, 255, (len(s.vertices), 4)).astype(np.uint8))
+    base = trimesh.creation.box(bounds=[[-0.3, -0.3, 0], [0.3, 0.3, 0.2]])
+    j = Joint("ball_slide", "prismatic", 0, 1, np.array([0, 0, 1.0]), np.array([0, 0, 0.5]), (0.0, 0.1),
+              {"start": 0.0, "end": 0.1})
+    obj = ArticulatedObject("soup", (Part("base", base), Part("ball", soup)), (j,))
+    paths = export(obj, str(tmp_path / "soup"), ExportSettings(collision="convex_hull"))
+    rep = paths.report["parts"]["ball"]
+    assert rep["mass_source"] == "hulls" and rep["textured"]
+    assert rep["mass"] == pytest.approx(300.0 * soup.convex_hull.volume, rel=1e-6)
+    model, out = capture_fds(lambda: mujoco.MjModel.from_xml_path(paths.scene_xml))
+    assert "warning" not in out.lower()
+    assert _mujoco_step(paths.scene_xml, obj, seconds=2.0) < 0.02
+
+    def load():
+        cid = pb.connect(pb.DIRECT)
+        return cid, pb.loadURDF(paths.urdf, useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+
+    (cid, body), out = capture_fds(load)
+    pb.disconnect(cid)
+    assert body >= 0 and out.strip() == ""

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 
 
 def _v(x) -> str:
-    return " ".join(f"{float(a):.9g}" for a in np.asarray(x).reshape(-1))
+    return " ".join(f"{float(a) + 0.0:.9g}" for a in np.asarray(x).reshape(-1))  # + 0.0: no "-0"
 
 
 def _defaults(root: etree._Element, cls: str) -> None:
