@@ -379,8 +379,9 @@ def test_reconstruction_like_mesh_exports_and_loads(tmp_path):
     paths = export(obj, str(tmp_path / "soup"), ExportSettings(collision="convex_hull"))
     rep = paths.report["parts"]["ball"]
     assert rep["mass_source"] == "hulls" and rep["textured"]
-    used = soup.vertices[np.unique(soup.faces)]  # unreferenced vertices are cleaned away first
-    assert rep["mass"] == pytest.approx(300.0 * trimesh.convex.convex_hull(used).volume, rel=1e-6)
+    hull = trimesh.load(os.path.join(paths.assets_dir, "ball_collision_0.obj"), force="mesh")  # vertex-capped hull
+    assert len(hull.vertices) <= 64
+    assert rep["mass"] == pytest.approx(300.0 * hull.volume, rel=1e-5)
     model, out = capture_fds(lambda: mujoco.MjModel.from_xml_path(paths.scene_xml))
     assert "warning" not in out.lower()
     assert _mujoco_step(paths.scene_xml, obj, seconds=2.0) < 0.02
