@@ -72,7 +72,11 @@ def setup(files, loaded, result, checks: list[Check], messages: list[str]) -> Se
     links = tuple(j.child for j in joints)
     parts = tuple(n for n in boxes_q0 if n) if loaded.mj_mjcf is not None else ()
     centres = {n: b.mean(0) for n, b in boxes_start.items()}
-    label, ref = reference_motion(files, result, joints, q, messages)
+    try:
+        label, ref = reference_motion(files, result, joints, q, messages)
+    except (OSError, ValueError, KeyError, TypeError) as e:  # unreadable / inconsistent result
+        checks.append(flag("kinematics", "reference", False, f"cannot read the reference result {result}: {e}"))
+        label, ref = reference_motion(files, None, joints, q, messages, use_source=False)
     return Setup(tuple(joints), q, links, parts, centres, diag, label, ref, files)
 
 
@@ -102,10 +106,10 @@ def source_result(files) -> str | None:
     return d if d and os.path.isfile(os.path.join(d, "result.json")) else None
 
 
-def reference_motion(files, result, joints, q, messages: list[str]) -> tuple[str, dict]:
+def reference_motion(files, result, joints, q, messages: list[str], use_source: bool = True) -> tuple[str, dict]:
     """(label, {link: [4, 4] motion start -> end}) from the result (given, or recorded by the export), else
     the export report's joint table, else the MJCF."""
-    if result is None and source_result(files):
+    if result is None and use_source and source_result(files):
         result = source_result(files)
         messages.append(f"reference motion: the result the asset was exported from ({result})")
     if result is not None:
