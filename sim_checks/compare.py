@@ -117,9 +117,12 @@ def silhouette_iou(a: np.ndarray, b: np.ndarray, thresh: float = 0.5) -> float:
     return 1.0 if union == 0 else float(np.logical_and(A, B).sum() / union)
 
 
-def depth_edges(d_sim: np.ndarray, a_sim: np.ndarray, radius: int, jump: float, thresh: float = 0.5) -> np.ndarray:
-    """[H, W] bool: pixels within ``radius`` px of a simulated depth jump larger than ``jump`` (scene units) or
-    of the simulated silhouette's border (background counts as infinitely far)."""
+def depth_edges(d_sim: np.ndarray, a_sim: np.ndarray, radius: int, slope: float, focal: float,
+                thresh: float = 0.5) -> np.ndarray:
+    """[H, W] bool: simulated foreground pixels within ``radius`` px of a depth discontinuity or of the
+    silhouette's border (background counts as infinitely far). A discontinuity is a depth range inside the
+    (2 radius + 1)² window above ``slope`` × the window's width in scene units at that depth (z 2r / f):
+    surfaces steeper than atan(slope) to the image plane count as edges too."""
     import cv2
 
     if radius <= 0:
@@ -129,7 +132,7 @@ def depth_edges(d_sim: np.ndarray, a_sim: np.ndarray, radius: int, jump: float, 
     far = np.where(fg, d_sim, 1e30).astype(np.float32)  # background: far beyond any jump
     hi = cv2.dilate(far, k, borderType=cv2.BORDER_REPLICATE)  # window max (1e30 next to background)
     lo = cv2.erode(far, k, borderType=cv2.BORDER_REPLICATE)  # window min
-    return fg & ~((hi - lo) <= jump)
+    return fg & ~((hi - lo) <= slope * 2 * radius * lo / focal)
 
 
 def depth_mae(d_obs: np.ndarray, d_sim: np.ndarray, a_sim: np.ndarray, thresh: float = 0.5,

@@ -65,11 +65,11 @@ def in_asset_frame(cam, W: np.ndarray, scale: float):
     return Camera(c.width, c.height, c.fx, c.fy, c.cx, c.cy, W @ c.c2w)
 
 
-def compare_view(obs, sim, parts: tuple[str, ...], edge_px: int = 0, edge_jump: float = np.inf) -> dict:
+def compare_view(obs, sim, parts: tuple[str, ...], focal: float, edge_px: int = 0, edge_slope: float = np.inf) -> dict:
     """Per-view numbers: iou, depth MAE (scene units, off depth edges), per-part depth MAE and pixel counts."""
     rgb, alpha, depth = obs
     iou = silhouette_iou(alpha, sim.alpha)
-    skip = depth_edges(sim.depth, sim.alpha, edge_px, edge_jump)
+    skip = depth_edges(sim.depth, sim.alpha, edge_px, edge_slope, focal)
     mae, n = depth_mae(depth, sim.depth, sim.alpha, skip=skip)
     per_part = {}
     for k, name in enumerate(parts):
@@ -160,8 +160,8 @@ def compare_state(state: str, picked, sims, setup, settings, out_dir):
     for i, (cam, sim) in enumerate(zip(cams, sims)):
         obs = resize_obs(rgb[i], alpha[i], depth[i], cam.width, cam.height)
         obs_all.append(obs)
-        views.append({"view": names[i], **compare_view(obs, sim, setup.parts, settings.depth_edge_px,
-                                                       settings.depth_edge_jump * setup.diagonal)})
+        views.append({"view": names[i], **compare_view(obs, sim, setup.parts, 0.5 * (cam.fx + cam.fy),
+                                                       settings.depth_edge_px, settings.depth_edge_slope)})
     rows = _state_rows(state, views, names, max(setup.diagonal, 1e-12), settings)
     imgs = write_images(out_dir, state, views, obs_all, sims, setup.diagonal, settings.images_per_state)
     return rows, views, imgs

@@ -48,8 +48,9 @@ class CheckSettings:
     depth_edge_px: int = 1
     """Depth errors skip pixels within this many pixels of a simulated depth discontinuity or of the
     simulated silhouette's border, where a sub-pixel camera error makes the difference meaningless (0 = none)."""
-    depth_edge_jump: float = 0.02
-    """A depth discontinuity is a jump above this fraction of the diagonal inside that window."""
+    depth_edge_slope: float = 4.0
+    """A depth discontinuity is a depth range inside that window above this many times the window's width at
+    that depth (surfaces steeper than atan(4) = 76 deg to the image plane count as edges)."""
     views: str = "all"
     """Observed views to compare: 'train', 'test' or 'all'."""
     max_views: int = 0

@@ -111,9 +111,12 @@ def test_depth_edges_mark_jumps_and_silhouette_border_only():
     a = np.zeros((8, 8), np.float32)
     a[1:7, 1:7] = 1
     d[1:7, 1:4], d[1:7, 4:7] = 1.0, 1.5  # a 0.5 step between columns 3 and 4
-    e = depth_edges(d, a, 1, jump=0.1)
+    f = 100.0  # window width at z = 1: 2 px / 100 = 0.02 scene units
+    e = depth_edges(d, a, 1, 4.0, f)  # jumps above 0.08 are edges
     assert e[3, 3] and e[3, 4] and not e[3, 2] and not e[3, 5]  # both sides of the step
     assert e[1, 2] and e[3, 1]  # next to the background
     assert not e[0, 0]  # background itself is never a depth pixel
-    assert not depth_edges(d, a, 1, jump=1.0)[3, 3]  # a step below the jump threshold is surface
-    assert not depth_edges(d, a, 0, jump=0.1).any()
+    assert not depth_edges(d, a, 1, 30.0, f)[3, 3]  # a step below slope x width is a steep surface, kept
+    slanted = np.where(a > 0, 1.0 + 0.01 * np.arange(8)[None, :], 0).astype(np.float32)  # 0.01 per px
+    assert not depth_edges(slanted, a, 1, 4.0, f)[3, 3]  # a moderately slanted plane is no edge
+    assert not depth_edges(d, a, 0, 4.0, f).any()
