@@ -122,3 +122,27 @@ def test_cli_export_rejects_missing_result(tmp_path):
     r = _invoke(["export", str(tmp_path / "nothing"), "-o", str(tmp_path / "o" / "asset.urdf")])
     assert r.exit_code == 2
     assert not (tmp_path / "o").exists()
+
+
+def test_missing_canonical_mesh_uses_other_state_and_is_reported(tmp_path):
+    """Part 1 has only its 'start' mesh (canonical is 'end'): it is moved back with the result's
+    transform, lands on the true q = 0 geometry, and the export reports the substitution."""
+    import json
+
+    from twin.export import ExportSettings, export
+
+    obj = procedural.make("drawer", seed=0)
+    rdir = write_result(obj, str(tmp_path / "r"), canonical="end")
+    other = obj.posed_meshes("start")[1]
+    os.makedirs(os.path.join(rdir, "parts", "start"), exist_ok=True)
+    other.export(os.path.join(rdir, mesh_relpath(1, "start")))
+    os.remove(os.path.join(rdir, mesh_relpath(1, "end")))
+    with open(os.path.join(rdir, "result.json")) as f:
+        d = json.load(f)
+    d["parts"][1]["meshes"] = {"start": mesh_relpath(1, "start")}
+    with open(os.path.join(rdir, "result.json"), "w") as f:
+        json.dump(d, f)
+    back = load_articulated(rdir)
+    np.testing.assert_allclose(back.parts[1].mesh.bounds, obj.parts[1].mesh.bounds, atol=1e-6)
+    paths = export(back, str(tmp_path / "a"), ExportSettings(collision="none"))
+    assert any("part 1" in n and "'start'" in n for n in paths.report["degraded"])

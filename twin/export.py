@@ -340,7 +340,8 @@ def _joint_asset(obj, j, mass: float, size: float, diag: float, report) -> Joint
 def build_layout(obj: ArticulatedObject, assets: str, settings: ExportSettings) -> tuple[AssetLayout, dict]:
     """Write every part's meshes into ``assets`` and compute bodies, inertials and joint parameters."""
     T = recenter_transform(obj, settings.recenter)
-    report = {"degraded": [], "notes": [], "parts": {}, "joints": {}, "world_from_capture": T.tolist(), "_settings": settings}
+    report = {"degraded": list((obj.meta or {}).get("conversion_degraded", [])), "notes": [], "parts": {},
+              "joints": {}, "world_from_capture": T.tolist(), "_settings": settings}
     order = _dfs_order(obj)
     pos = {0: np.zeros(3)}
     for j in obj.joints:

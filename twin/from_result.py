@@ -4,7 +4,8 @@ A result's part meshes ``parts/{canonical_state}/*.ply`` hold the geometry at th
 joint values; the model wants geometry at q = 0, so each movable part is moved back by its joint's
 motion at the canonical value (identity when that value is 0, the usual case). A part whose canonical
 mesh is missing is taken from the other state and moved by the inverse of the result's recorded
-state-to-state transform (noted in ``meta['notes']``). Joint limits span the observed values, widened
+state-to-state transform (noted in ``meta['conversion_degraded']``, which the exporter copies into
+``report['degraded']``). Joint limits span the observed values, widened
 by ``limit_margin`` × range on each side.
 """
 from __future__ import annotations
@@ -105,7 +106,7 @@ def result_to_object(result, result_dir: str, limit_margin: float = 0.0, name: s
         parts.append(Part(part_names[k], mesh))
     meta = {"source": result.source or "(unknown capture)", "result_dir": os.path.abspath(result_dir),
             "canonical_state": result.canonical_state, "region_source": result.region_source,
-            "result_degraded": list(result.degraded), "notes": notes}
+            "result_degraded": list(result.degraded), "conversion_degraded": notes}
     obj = ArticulatedObject(name or _safe(os.path.basename(os.path.normpath(result.source or result_dir)) or "asset"),
                             tuple(parts), tuple(joints), states, meta)
     obj.validate()
