@@ -294,6 +294,10 @@ def _part_asset(obj, i, pos, mesh, col, assets, settings, report) -> tuple[PartA
     n_in = len(mesh.faces)
     vis = decimate(clean_mesh(mesh), settings.max_visual_faces, settings.seed)
     pieces = write_visual(vis, assets, f"{part.name}_visual", settings.max_materials, settings.bake_cell_px)
+    if len(vis.faces) > settings.max_visual_faces:
+        report["degraded"].append(f"{part.name}: visual mesh kept {len(vis.faces)} faces, over the budget of "
+                                  f"{settings.max_visual_faces} (too few shared vertices to decimate)")
+        log.warning(report["degraded"][-1])
     files = []
     for k, h in enumerate(col.hulls):
         files.append(f"{part.name}_collision_{k}.obj")
