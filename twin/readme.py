@@ -52,7 +52,7 @@ def write_readme(obj: "ArticulatedObject", layout: "AssetLayout", settings: "Exp
           "stored in their body frame; joint axes are given in the joint frame.",
           "Asset world from capture frame (" + ("recentred: base bottom centre at the origin" if settings.recenter
                                                 else "identity: the capture's world frame is kept") + "):", "", "```",
-          *[" ".join(f"{v: .6f}" for v in row) for row in T], "```", "",
+          *[" ".join(f"{v + 0.0: .6f}" for v in np.round(row, 9)) for row in T], "```", "",
           "## Naming", "", "body / link = part name; visual geoms `{part}_visual[_k]`; collision geoms "
           "`{part}_collision_{k}`; export_report.json `geom_part` maps every geom to its part.", "",
           "## Settings", "", "```", *[f"{k} = {v!r}" for k, v in asdict(settings).items()], "```", ""]
@@ -61,4 +61,4 @@ def write_readme(obj: "ArticulatedObject", layout: "AssetLayout", settings: "Exp
 
 
 def _fmt(v) -> str:
-    return "(" + ", ".join(f"{float(x):.4f}" for x in v) + ")"
+    return "(" + ", ".join(f"{round(float(x), 6) + 0.0:.4f}" for x in v) + ")"
