@@ -29,7 +29,7 @@ def export_cmd(
     result_dir: str = typer.Argument(..., help="Reconstruction folder (result.json + parts/*.ply)."),
     out: str = typer.Option(..., "-o", "--out", help="URDF path to write, e.g. out/asset.urdf (MJCF beside it)."),
     recenter: bool = typer.Option(False, "--recenter", help="Put the base on the floor at the origin (recorded in README)."),
-    preset: Optional[str] = typer.Option(None, "--preset", help="Preset name or TOML file whose [export] table applies."),
+    preset: Optional[str] = typer.Option(None, "--preset", help="Preset name (fast | paper) or TOML file; its export table applies."),
     set_: List[str] = typer.Option([], "--set", help="Override one setting, e.g. --set export.collision=convex_hull"),
     name: Optional[str] = typer.Option(None, "--name", help="Asset name (default: the capture folder's name)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing non-empty output folder."),
