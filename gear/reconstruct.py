@@ -1,0 +1,236 @@
+"""The reconstruction pipeline: per-state surfels -> coarse init -> EM -> joints -> part meshes.
+
+``reconstruct(scene, settings, num_parts=None) -> (ArticulationResult, meshes)`` composes the stages;
+each stage stays runnable alone. Ground truth is never read here. Model selection uses the held-out
+(test-view) render loss only.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from gear.em.settings import EMSettings
+from gear.mesh.tsdf import MeshSettings
+
+log = logging.getLogger(__name__)
+
+
+def _recon_settings_cls():
+    from gear.recon import ReconSettings
+
+    return ReconSettings
+
+
+def _init_settings_cls():
+    from gear.init import InitSettings
+
+    return InitSettings
+
+
+@dataclass(frozen=True)
+class PipelineSettings:
+    """All stage settings of one reconstruction (presets fill them, see gear.config)."""
+
+    recon: object
+    """gear.recon.ReconSettings (per-state surfel fit)."""
+    init: object
+    """gear.init.InitSettings (coarse init)."""
+    em: EMSettings = field(default_factory=EMSettings)
+    """gear.em.EMSettings."""
+    mesh: MeshSettings = field(default_factory=MeshSettings)
+    """gear.mesh.MeshSettings."""
+
+    def to_dict(self) -> dict:
+        return {k: dataclasses.asdict(getattr(self, k)) for k in ("recon", "init", "em", "mesh")}
+
+
+def pipeline_settings(preset: str | None = "fast", overrides: dict | None = None, seed: int | None = None) -> PipelineSettings:
+    """Settings from a preset (name or TOML path) plus ``--set``-style overrides ({section: {field: v}});
+    ``seed`` sets every stage's seed field that exists."""
+    from gear.config import apply_overrides, load_preset, merge
+
+    table = merge(load_preset(preset) if preset else {}, overrides or {})
+    known = {"recon", "init", "em", "mesh", "export", "check"}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ValueError(f"unknown settings section(s) {unknown}; known: {sorted(known)}")
+    out = {}
+    for name, cls in (("recon", _recon_settings_cls()), ("init", _init_settings_cls()), ("em", EMSettings),
+                      ("mesh", MeshSettings)):
+        st = apply_overrides(cls(), table.get(name))
+        if seed is not None and "seed" in {f.name for f in dataclasses.fields(st)}:
+            st = dataclasses.replace(st, seed=int(seed))
+        out[name] = st
+    return PipelineSettings(**out)
+
+
+def object_scale(points: np.ndarray) -> float:
+    """Bounding diagonal of a point set, robust to a few stray points (0.1 / 99.9 percentiles)."""
+    lo, hi = np.percentile(points, 0.1, axis=0), np.percentile(points, 99.9, axis=0)
+    return float(np.linalg.norm(hi - lo))
+
+
+class _Timer:
+    def __init__(self):
+        self.t: dict[str, float] = {}
+
+    def __call__(self, name: str):
+        timer = self
+
+        class _Ctx:
+            def __enter__(self):
+                self.t0 = time.perf_counter()
+
+            def __exit__(self, *exc):
+                timer.t[name] = timer.t.get(name, 0.0) + time.perf_counter() - self.t0
+
+        return _Ctx()
+
+
+def fit_states(scene, recon_settings, say) -> list:
+    """Per-state surfels G_start, G_end (gear.recon.fit_state)."""
+    from gear.recon import fit_state
+
+    out = []
+    for i, st in enumerate(scene.states):
+        say(f"fitting surfels of state {st.name!r}")
+        out.append(fit_state(scene, i, recon_settings))
+    return out
+
+
+def surfel_normals_np(g) -> np.ndarray:
+    """[N, 3] surfel normals (third rotation column)."""
+    from gear.em.dualquat import quat_to_matrix
+
+    return quat_to_matrix(g.quats.detach().double())[..., :, 2].numpy()
+
+
+def init_stage(scene, g: list, num_parts: int | None, init_settings):
+    """Coarse init on the two states' surfels (free space from the train views)."""
+    from gear.init import coarse_init
+
+    return coarse_init(g[0], g[1], num_parts, init_settings, views0=scene.states[0].train,
+                       views1=scene.states[1].train, normals0=surfel_normals_np(g[0]), normals1=surfel_normals_np(g[1]),
+                       colors0=g[0].colors.detach().numpy(), colors1=g[1].colors.detach().numpy())
+
+
+def em_stage(scene, g: list, init, s: EMSettings, degraded: list, say):
+    """Prepare views/regions/depth and run the EM schedule on the canonical surfels."""
+    from gear.em.prepare import prepare_em
+    from gear.em.schedule import EMInputs, run_em
+
+    c = init.canonical
+    surf = g[c].detach()
+    scale = object_scale(surf.means.numpy())
+    prep = prepare_em(scene, c, scale, s)
+    degraded += prep.notes
+    T = np.concatenate([np.eye(4)[None], np.asarray(init.transforms, dtype=np.float64).reshape(-1, 4, 4)])
+    inp = EMInputs(surf, torch.as_tensor(np.asarray(init.labels), dtype=torch.long), T, prep.train_at, prep.test,
+                   prep.cloud_other, scale, prep.cloud_canonical)
+    say(f"EM ({s.schedule}) on {len(surf)} canonical surfels, {T.shape[0] - 1} movable part(s)")
+    return run_em(inp, s, progress=say), prep
+
+
+def joints_stage(scene, g: list, init, em, prep, s: EMSettings, degraded: list):
+    """Joints of the selected iterate; parts with too few surfels are dropped (recorded)."""
+    from gear.em.dualquat import dq_to_matrix
+    from gear.em.joints import extract_joint
+    from gear.io.result import JointResult, PartResult
+
+    labels = em.labels.numpy()
+    means = g[init.canonical].means.detach().double().numpy()
+    canon, other = scene.states[init.canonical].name, scene.states[1 - init.canonical].name
+    keep = [0]
+    for k in range(1, em.dqs.shape[0]):
+        n = int((labels == k).sum())
+        if n < s.min_part_surfels:
+            degraded.append(f"movable part {k} dropped: {n} surfels after EM (< {s.min_part_surfels})")
+            continue
+        keep.append(k)
+    remap = np.zeros(em.dqs.shape[0], dtype=np.int64)  # dropped parts fall back to static
+    remap[keep] = np.arange(len(keep))
+    new_labels = remap[labels]
+    joints, transforms = [], [np.eye(4)]
+    for new_k, k in enumerate(keep[1:], start=1):
+        T = dq_to_matrix(em.dqs[k].double()).numpy()
+        est = extract_joint(T, means[new_labels == new_k].mean(0), s.prismatic_threshold_deg, em.joint_types[k])
+        joints.append(JointResult(part=new_k, type=est.type, axis=tuple(map(float, est.axis)),
+                                  origin=tuple(map(float, est.origin)), state_values={canon: 0.0, other: float(est.amount)},
+                                  transform=tuple(tuple(map(float, r)) for r in T)))
+        transforms.append(T)
+    parts = [PartResult(index=i, name="static" if i == 0 else f"dynamic_{i}", num_surfels=int((new_labels == i).sum()))
+             for i in range(len(keep))]
+    evidence = {"coarse_init": init.evidence, "num_parts_estimated": len(keep) - 1,
+                "em": {"rotation_deg": em.rotation_deg, "joint_types": list(em.joint_types), "history": em.history}}
+    prep.final = (new_labels, np.stack(transforms))
+    return joints, parts, evidence
+
+
+def mesh_stage(scene, g: list, init, prep, parts: list, s: MeshSettings, degraded: list):
+    """TSDF meshes of every part in both states; returns (meshes {(part, state): trimesh}, parts)."""
+    from gear.io.result import PartResult, mesh_relpath
+    from gear.mesh.tsdf import part_meshes
+
+    labels, transforms = prep.final
+    c = init.canonical
+
+    def cams(st):
+        v = st.train.cameras
+        if s.max_views and len(v) > s.max_views:
+            v = [v[i] for i in np.linspace(0, len(v) - 1, s.max_views).round().astype(int)]
+        return [cam.scaled(s.resolution_scale) for cam in v]
+
+    fused, notes = part_meshes(g[c].detach(), labels, transforms, cams(scene.states[c]), cams(scene.states[1 - c]),
+                               prep.scale, s)
+    degraded += notes
+    names = (scene.states[c].name, scene.states[1 - c].name)
+    meshes, out_parts = {}, []
+    for p in parts:
+        rel = {}
+        if p.index in fused:
+            for state, mesh in zip(names, fused[p.index]):
+                meshes[(p.index, state)] = mesh
+                rel[state] = mesh_relpath(p.index, state)
+        out_parts.append(PartResult(p.index, p.name, p.num_surfels, rel))
+    return meshes, out_parts
+
+
+def reconstruct(scene, settings: PipelineSettings, num_parts: int | None = None, out_dir: str | None = None,
+                progress=None):
+    """Parts, joints and part meshes of a two-state ``scene`` (gear.io.Scene).
+
+    Returns (ArticulationResult, meshes) with meshes {(part, state name): trimesh.Trimesh}. When
+    ``out_dir`` is given, part-segmentation renders (renders/*.png) and surfels.npz are written there
+    (the caller writes result.json and the meshes with gear.io.result.save_result)."""
+    from gear.io.result import ArticulationResult
+
+    say = progress or (lambda msg: log.info(msg))
+    timer = _Timer()
+    degraded: list[str] = list(getattr(scene, "notes", ()) or ())
+    torch.manual_seed(settings.em.seed)
+    with timer("fit_states"):
+        g = fit_states(scene, settings.recon, say)
+    with timer("coarse_init"):
+        init = init_stage(scene, g, num_parts, settings.init)
+    degraded += list(init.evidence.get("degraded", []) if isinstance(init.evidence, dict) else [])
+    with timer("em"):
+        em, prep = em_stage(scene, g, init, settings.em, degraded, say)
+    joints, parts, evidence = joints_stage(scene, g, init, em, prep, settings.em, degraded)
+    with timer("meshes"):
+        meshes, parts = mesh_stage(scene, g, init, prep, parts, settings.mesh, degraded)
+    if out_dir:
+        from gear.em.renders import write_segmentation
+
+        with timer("renders"):
+            write_segmentation(out_dir, scene, g[init.canonical].detach(), prep)
+    result = ArticulationResult(
+        canonical_state=scene.states[init.canonical].name, parts=tuple(parts), joints=tuple(joints),
+        num_parts_given=num_parts, evidence=evidence, region_source=prep.region_source,
+        degraded=tuple(dict.fromkeys(degraded)), timings=dict(timer.t), settings=settings.to_dict(),
+        selection=em.selection, source=getattr(scene, "root", ""))
+    return result, meshes
