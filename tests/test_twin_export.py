@@ -393,3 +393,16 @@ def test_reconstruction_like_mesh_exports_and_loads(tmp_path):
     (cid, body), out = capture_fds(load)
     pb.disconnect(cid)
     assert body >= 0 and out.strip() == ""
+
+
+@pytest.mark.slow
+def test_coacd_export_of_a_procedural_object_simulates(tmp_path):
+    """Default settings (CoACD) on a whole procedural object: tighter hulls than the convex hull,
+    loads and simulates like the fast path."""
+    obj = procedural.make("drawer", seed=0)
+    paths = export(obj, str(tmp_path / "drawer"), ExportSettings(coacd_time_limit_s=300.0))
+    assert paths.report["degraded"] == []
+    assert all(p["collision"] == "coacd" for p in paths.report["parts"].values())
+    assert paths.report["parts"]["base"]["hulls"] > 1  # the hollow carcass is not one solid hull
+    for path in (paths.scene_xml, paths.urdf):
+        assert _mujoco_step(path, obj) < 0.05
