@@ -103,27 +103,27 @@ def render(surfels: Surfels, camera, *, features: torch.Tensor | None = None,
     if features is not None and (features.dim() != 2 or features.shape[0] != len(surfels)):
         raise ValueError(f"features must be [N={len(surfels)}, C], got {tuple(features.shape)}")
     name = resolve_backend(backend, dev)
+    bg = torch.zeros(3, dtype=dt, device=dev) if background is None else torch.as_tensor(background, dtype=dt, device=dev)
+    bg = bg.expand(3)
+    if name == "cpp":  # everything compiled, incl. the image finishing below
+        from gear.render import cpp_backend
+        return RenderOutput(*cpp_backend.render(surfels, cam, features, bg, settings), backend=name)
     if name == "gsplat":
         from gear.render import gsplat_backend
         img, alpha, dsum, normal, feats, visible = gsplat_backend.render(surfels, cam, features, settings)
     else:
-        img, alpha, dsum, normal, feats, visible = _render_cpu(surfels, cam, features, settings, name)
-    bg = torch.zeros(3, dtype=dt, device=dev) if background is None else torch.as_tensor(background, dtype=dt, device=dev)
-    rgb = img + (1.0 - alpha) * bg.expand(3)
+        img, alpha, dsum, normal, feats, visible = _render_torch(surfels, cam, features, settings)
+    rgb = img + (1.0 - alpha) * bg
     depth = dsum / alpha.clamp_min(1e-10)
     return RenderOutput(rgb, alpha, depth, normal, feats, visible, name)
 
 
-def _render_cpu(surfels: Surfels, cam: TorchCamera, features, settings: RasterSettings, name: str):
-    proj = project(surfels, cam, settings, binner="cpp" if name == "cpp" else "torch")
+def _render_torch(surfels: Surfels, cam: TorchCamera, features, settings: RasterSettings):
+    from gear.render import torch_backend
+    proj = project(surfels, cam, settings)
     parts = [surfels.colors] + ([features] if features is not None else []) + [proj.normals]
     vals = torch.cat([p.to(surfels.dtype) for p in parts], dim=1)  # [N, 3 + C + 3]
-    if name == "cpp":
-        from gear.render import cpp_backend
-        v, dsum, alpha = cpp_backend.rasterize(proj, surfels.opacities, vals, cam.width, cam.height, settings)
-    else:
-        from gear.render import torch_backend
-        v, dsum, alpha = torch_backend.rasterize(proj, surfels.opacities, vals, cam.width, cam.height, settings)
+    v, dsum, alpha = torch_backend.rasterize(proj, surfels.opacities, vals, cam.width, cam.height, settings)
     C = 0 if features is None else features.shape[1]
     feats = v[..., 3:3 + C] if features is not None else None
     return v[..., :3], alpha[..., None], dsum[..., None], v[..., 3 + C:], feats, proj.visible

@@ -82,7 +82,7 @@ def _load():
             if not cxx:
                 raise RuntimeError("no C++ compiler found (install g++ or set $CXX)")
             lib = ctypes.CDLL(_build(cxx))
-            if lib.gear_raster_abi_version() != 4:
+            if lib.gear_raster_abi_version() != 5:
                 raise RuntimeError("stale C++ render kernel in the cache (ABI mismatch)")
             for name in ("gear_bound_f32", "gear_bound_f64"):
                 getattr(lib, name).restype = ctypes.c_int64
@@ -140,48 +140,98 @@ def bin_tiles(M: torch.Tensor, opac: torch.Tensor, depth: torch.Tensor, cam, s: 
     return bbox, offsets, flat_ids, bbox[:, 0] <= bbox[:, 1], tx, ty
 
 
-class _Raster(torch.autograd.Function):
+def _camera_blob(cam, dtype) -> torch.Tensor:
+    """[24] K (9), w2c rows 0..2 (12), camera centre (3) as the kernel expects."""
+    return torch.cat([cam.K.reshape(-1), cam.w2c[:3].reshape(-1), cam.center.reshape(-1)]).to(dtype).contiguous()
+
+
+class _Render(torch.autograd.Function):
+    """Whole CPU render (projection, binning, compositing, image finishing) in compiled code; the
+    backward is hand-written end to end. Differentiable inputs: means, quats, scales, opacities,
+    colors, features."""
+
     @staticmethod
-    def forward(ctx, M, opac, vals, proj, W, H, s):
-        lib = _load()
-        M, opac, vals = M.contiguous(), opac.contiguous(), vals.contiguous()
-        N, D = vals.shape
-        out_v = vals.new_empty(H, W, D)
-        out_d = vals.new_empty(H, W)
-        out_T = vals.new_empty(H, W)
-        out_a = vals.new_empty(H, W)
+    def forward(ctx, means, quats, scales, opac, colors, feats, cam, bg, s):
+        lib, sfx = _load(), _suffix(means.dtype)
+        dt = means.dtype
+        means, quats, scales, opac, colors, feats = (t.detach().to(dt).contiguous()
+                                                     for t in (means, quats, scales, opac, colors, feats))
+        N, C, W, H = means.shape[0], feats.shape[1], cam.width, cam.height
+        D = 6 + C
+        blob, bg = _camera_blob(cam, dt), bg.to(dt).contiguous()
+        M, depth = means.new_empty(N, 9), means.new_empty(N)
+        flip = torch.empty(N, dtype=torch.int8)
+        vals = means.new_empty(N, D)
+        n64 = ctypes.c_int64(N)
+        getattr(lib, f"gear_project_fwd_{sfx}")(n64, ctypes.c_int(C), _ptr(blob), _ptr(means), _ptr(quats),
+                                                  _ptr(scales), _ptr(colors), _ptr(feats), _ptr(M), _ptr(depth),
+                                                  _ptr(flip), _ptr(vals))
+        bbox, offsets, flat_ids, visible, tx, ty = bin_tiles(M, opac, depth, cam, s)
+        proj = _Bins(tx, ty)
+        out_v, out_d, out_T, out_a = (means.new_empty(H, W, D), means.new_empty(H, W), means.new_empty(H, W),
+                                      means.new_empty(H, W, 1))
         n_contrib = torch.empty(H, W, dtype=torch.int32)
-        geo = (proj.tile_offsets.contiguous(), proj.flat_ids.contiguous(), proj.pix_bbox.contiguous())
-        fn = getattr(lib, f"gear_raster_fwd_{_suffix(vals.dtype)}")
-        fn(*_common_args(proj, N, D, W, H, s), *map(_ptr, geo), _ptr(M), _ptr(opac), _ptr(vals),
-           _ptr(out_v), _ptr(out_d), _ptr(out_T), _ptr(out_a), _ptr(n_contrib))
-        ctx.save_for_backward(M, opac, vals, out_T, n_contrib, *geo)
-        ctx.meta = (proj, W, H, s)
-        return out_v, out_d, out_a
+        geo = (offsets, flat_ids, bbox)
+        getattr(lib, f"gear_raster_fwd_{sfx}")(*_common_args(proj, N, D, W, H, s), *map(_ptr, geo), _ptr(M),
+                                                 _ptr(opac), _ptr(vals), _ptr(out_v), _ptr(out_d), _ptr(out_T),
+                                                 _ptr(out_a), _ptr(n_contrib))
+        rgb, feat, nrm, dimg = (means.new_empty(H, W, 3), means.new_empty(H, W, C), means.new_empty(H, W, 3),
+                                means.new_empty(H, W, 1))
+        getattr(lib, f"gear_finish_fwd_{sfx}")(ctypes.c_int64(H * W), ctypes.c_int(C), _ptr(out_v), _ptr(out_d),
+                                                 _ptr(out_T), _ptr(bg), _ptr(rgb), _ptr(feat), _ptr(nrm), _ptr(dimg))
+        ctx.save_for_backward(means, quats, scales, opac, vals, M, flip, out_d, out_T, n_contrib, blob, bg, *geo)
+        ctx.meta = (proj, W, H, C, s)
+        ctx.mark_non_differentiable(visible)
+        return rgb, out_a, dimg, nrm, feat, visible
 
     @staticmethod
-    def backward(ctx, g_v, g_d, g_a):
-        M, opac, vals, out_T, n_contrib, *geo = ctx.saved_tensors
-        proj, W, H, s = ctx.meta
+    def backward(ctx, g_rgb, g_a, g_dimg, g_nrm, g_feat, _g_vis):
+        means, quats, scales, opac, vals, M, flip, out_d, out_T, n_contrib, blob, bg, *geo = ctx.saved_tensors
+        proj, W, H, C, s = ctx.meta
+        lib, sfx, dt = _load(), _suffix(means.dtype), means.dtype
         N, D = vals.shape
+        grads = []
+        for g, shape in ((g_rgb, (H, W, 3)), (g_feat, (H, W, C)), (g_nrm, (H, W, 3)), (g_dimg, (H, W, 1)),
+                         (g_a, (H, W, 1))):
+            grads.append(torch.zeros(shape, dtype=dt) if g is None else g.to(dt).contiguous())
+        g_vals, g_dsum, g_alpha = means.new_empty(H, W, D), means.new_empty(H, W), means.new_empty(H, W)
+        getattr(lib, f"gear_finish_bwd_{sfx}")(ctypes.c_int64(H * W), ctypes.c_int(C), _ptr(out_d), _ptr(out_T),
+                                                 _ptr(bg), *map(_ptr, grads), _ptr(g_vals), _ptr(g_dsum),
+                                                 _ptr(g_alpha))
         nt = torch.get_num_threads()
-        zeros = lambda t, *shape: torch.zeros(*shape, dtype=vals.dtype) if t is None else t.contiguous()  # noqa: E731
-        g_v, g_d, g_a = zeros(g_v, H, W, D), zeros(g_d, H, W), zeros(g_a, H, W)
-        gM = vals.new_empty(nt, N, 9)  # per-thread buffers, zeroed and reduced into [0] by the kernel
-        gO = vals.new_empty(nt, N)
-        gV = vals.new_empty(nt, N, D)
-        fn = getattr(_load(), f"gear_raster_bwd_{_suffix(vals.dtype)}")
-        fn(*_common_args(proj, N, D, W, H, s), *map(_ptr, geo), _ptr(M), _ptr(opac), _ptr(vals),
-           _ptr(out_T), _ptr(n_contrib), _ptr(g_v), _ptr(g_d), _ptr(g_a), _ptr(gM), _ptr(gO), _ptr(gV))
-        return gM[0].reshape(N, 3, 3), gO[0], gV[0], None, None, None, None
+        gM, gO, gV = means.new_empty(nt, N, 9), means.new_empty(nt, N), means.new_empty(nt, N, D)
+        getattr(lib, f"gear_raster_bwd_{sfx}")(*_common_args(proj, N, D, W, H, s), *map(_ptr, geo), _ptr(M),
+                                                 _ptr(opac), _ptr(vals), _ptr(out_T), _ptr(n_contrib),
+                                                 _ptr(g_vals), _ptr(g_dsum), _ptr(g_alpha), _ptr(gM), _ptr(gO),
+                                                 _ptr(gV))
+        g_means, g_quats, g_scales = means.new_empty(N, 3), means.new_empty(N, 4), means.new_empty(N, 2)
+        getattr(lib, f"gear_project_bwd_{sfx}")(ctypes.c_int64(N), ctypes.c_int(C), _ptr(blob), _ptr(means),
+                                                  _ptr(quats), _ptr(scales), _ptr(flip), _ptr(gM), _ptr(gV),
+                                                  _ptr(g_means), _ptr(g_quats), _ptr(g_scales))
+        gV0 = gV[0]
+        return g_means, g_quats, g_scales, gO[0], gV0[:, :3], gV0[:, 3:3 + C], None, None, None
 
 
-def rasterize(proj: Projected, opac: torch.Tensor, vals: torch.Tensor, width: int, height: int,
-              s: RasterSettings):
-    """Same contract as torch_backend.rasterize: values [H, W, D], depth_sum [H, W], alpha [H, W]."""
+class _Bins:
+    """Tile grid of one render (what the raster kernel's argument packing needs)."""
+
+    def __init__(self, tiles_x: int, tiles_y: int):
+        self.tiles_x, self.tiles_y = tiles_x, tiles_y
+
+
+def render(surfels, cam, features, background, s: RasterSettings):
+    """Full compiled render. Returns rgb [H,W,3] (with background), alpha [H,W,1], depth [H,W,1]
+    (normalized), normal [H,W,3], features [H,W,C] or None, visible [N]."""
     if _load() is None:
         raise RuntimeError(f"render backend 'cpp' unavailable: {_state.get('error')}")
-    if vals.device.type != "cpu":
+    if surfels.device.type != "cpu":
         raise ValueError("render backend 'cpp' needs CPU tensors")
-    dt = vals.dtype
-    return _Raster.apply(proj.M.to(dt), opac.to(dt), vals, proj, width, height, s)
+    dt = surfels.dtype
+    _suffix(dt)
+    feats = features if features is not None else surfels.means.new_zeros(len(surfels), 0)
+    if torch.is_tensor(background) and background.requires_grad:
+        raise ValueError("render backend 'cpp' does not differentiate the background; use backend='torch'")
+    rgb, alpha, depth, nrm, feat, visible = _Render.apply(
+        surfels.means, surfels.quats, surfels.scales, surfels.opacities, surfels.colors, feats, cam,
+        background.detach(), s)
+    return rgb, alpha, depth, nrm, (feat if features is not None else None), visible

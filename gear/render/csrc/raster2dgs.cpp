@@ -390,6 +390,139 @@ void fill_tiles(const Params& P, const int64_t* order, const int32_t* bbox, cons
   }
 }
 
+// ---- projection (mirrors project.ray_transforms) -------------------------------------------------
+// cam: K (9, row-major), w2c rows 0..2 (12), centre (3). For surfel i: R = R(q / |q|),
+// M = K [R_cw R e0 s_u | R_cw R e1 s_v | R_cw mean + t_cw]; normal = +-R e2 facing the camera.
+// Writes M [N, 9], centre depth [N], flip [N] and vals [N, D] = (colour 3, features C, normal 3).
+template <typename T>
+inline void quat_rot(const T* q4, T* qn, T& len, T* R) {
+  len = std::max(std::sqrt(q4[0] * q4[0] + q4[1] * q4[1] + q4[2] * q4[2] + q4[3] * q4[3]), T(1e-12));
+  for (int c = 0; c < 4; ++c) qn[c] = q4[c] / len;
+  const T w = qn[0], x = qn[1], y = qn[2], z = qn[3];
+  R[0] = 1 - 2 * (y * y + z * z), R[1] = 2 * (x * y - w * z), R[2] = 2 * (x * z + w * y);
+  R[3] = 2 * (x * y + w * z), R[4] = 1 - 2 * (x * x + z * z), R[5] = 2 * (y * z - w * x);
+  R[6] = 2 * (x * z - w * y), R[7] = 2 * (y * z + w * x), R[8] = 1 - 2 * (x * x + y * y);
+}
+
+template <typename T>
+void project_fwd(int64_t N, int C, const T* cam, const T* means, const T* quats, const T* scales, const T* colors,
+                 const T* feats, T* M, T* depth, int8_t* flip, T* vals) {
+  const T* K = cam;
+  const T* Rt = cam + 9;
+  const T* ctr = cam + 21;
+  T KR[9], Kt[3];
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) KR[3 * r + c] = K[3 * r] * Rt[c] + K[3 * r + 1] * Rt[4 + c] + K[3 * r + 2] * Rt[8 + c];
+    Kt[r] = K[3 * r] * Rt[3] + K[3 * r + 1] * Rt[7] + K[3 * r + 2] * Rt[11];
+  }
+  const int D = 6 + C;
+  for (int64_t i = 0; i < N; ++i) {
+    T qn[4], len, R[9];
+    quat_rot(quats + 4 * i, qn, len, R);
+    const T* mu = means + 3 * i;
+    const T su = scales[2 * i], sv = scales[2 * i + 1];
+    T* m = M + 9 * i;
+    for (int r = 0; r < 3; ++r) {
+      m[3 * r + 0] = (KR[3 * r] * R[0] + KR[3 * r + 1] * R[3] + KR[3 * r + 2] * R[6]) * su;
+      m[3 * r + 1] = (KR[3 * r] * R[1] + KR[3 * r + 1] * R[4] + KR[3 * r + 2] * R[7]) * sv;
+      m[3 * r + 2] = KR[3 * r] * mu[0] + KR[3 * r + 1] * mu[1] + KR[3 * r + 2] * mu[2] + Kt[r];
+    }
+    depth[i] = Rt[8] * mu[0] + Rt[9] * mu[1] + Rt[10] * mu[2] + Rt[11];
+    const T facing = R[2] * (mu[0] - ctr[0]) + R[5] * (mu[1] - ctr[1]) + R[8] * (mu[2] - ctr[2]);
+    flip[i] = facing > 0 ? 1 : 0;
+    const T sg = flip[i] ? T(-1) : T(1);
+    T* v = vals + (int64_t)D * i;
+    for (int c = 0; c < 3; ++c) v[c] = colors[3 * i + c];
+    for (int c = 0; c < C; ++c) v[3 + c] = feats[(int64_t)C * i + c];
+    v[3 + C] = sg * R[2], v[4 + C] = sg * R[5], v[5 + C] = sg * R[8];
+  }
+}
+
+// dL/dR -> dL/dq (unit q) -> dL/dq (raw, through the normalization).
+template <typename T>
+inline void rot_quat_grad(const T* qn, T len, const T* gR, T* gq) {
+  const T w = qn[0], x = qn[1], y = qn[2], z = qn[3];
+  T g[4];
+  g[0] = 2 * (-z * gR[1] + y * gR[2] + z * gR[3] - x * gR[5] - y * gR[6] + x * gR[7]);
+  g[1] = 2 * (y * gR[1] + z * gR[2] + y * gR[3] - 2 * x * gR[4] - w * gR[5] + z * gR[6] + w * gR[7] - 2 * x * gR[8]);
+  g[2] = 2 * (-2 * y * gR[0] + x * gR[1] + w * gR[2] + x * gR[3] + z * gR[5] - w * gR[6] + z * gR[7] - 2 * y * gR[8]);
+  g[3] = 2 * (-2 * z * gR[0] - w * gR[1] + x * gR[2] + w * gR[3] - 2 * z * gR[4] + y * gR[5] + x * gR[6] + y * gR[7]);
+  const T dot = g[0] * w + g[1] * x + g[2] * y + g[3] * z;
+  const bool clamped = len <= T(1e-12);
+  for (int c = 0; c < 4; ++c) gq[c] = clamped ? g[c] / len : (g[c] - qn[c] * dot) / len;
+}
+
+template <typename T>
+void project_bwd(int64_t N, int C, const T* cam, const T* means, const T* quats, const T* scales, const int8_t* flip,
+                 const T* gM, const T* gV, T* g_means, T* g_quats, T* g_scales) {
+  const T* K = cam;
+  const T* Rt = cam + 9;
+  T KR[9];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) KR[3 * r + c] = K[3 * r] * Rt[c] + K[3 * r + 1] * Rt[4 + c] + K[3 * r + 2] * Rt[8 + c];
+  const int D = 6 + C;
+  for (int64_t i = 0; i < N; ++i) {
+    T qn[4], len, R[9];
+    quat_rot(quats + 4 * i, qn, len, R);
+    const T* g = gM + 9 * i;  // g[3 r + c] = dL/dM[r][c]
+    T ga[3], gb[3], gm[3];   // KR^T times the columns of dL/dM
+    for (int c = 0; c < 3; ++c) {
+      ga[c] = KR[c] * g[0] + KR[3 + c] * g[3] + KR[6 + c] * g[6];
+      gb[c] = KR[c] * g[1] + KR[3 + c] * g[4] + KR[6 + c] * g[7];
+      gm[c] = KR[c] * g[2] + KR[3 + c] * g[5] + KR[6 + c] * g[8];
+    }
+    const T su = scales[2 * i], sv = scales[2 * i + 1];
+    for (int c = 0; c < 3; ++c) g_means[3 * i + c] = gm[c];
+    g_scales[2 * i] = ga[0] * R[0] + ga[1] * R[3] + ga[2] * R[6];
+    g_scales[2 * i + 1] = gb[0] * R[1] + gb[1] * R[4] + gb[2] * R[7];
+    const T sg = flip[i] ? T(-1) : T(1);
+    const T* gn = gV + (int64_t)D * i + 3 + C;
+    T gR[9];
+    for (int r = 0; r < 3; ++r) {
+      gR[3 * r + 0] = ga[r] * su;
+      gR[3 * r + 1] = gb[r] * sv;
+      gR[3 * r + 2] = sg * gn[r];
+    }
+    rot_quat_grad(qn, len, gR, g_quats + 4 * i);
+  }
+}
+
+// ---- image finishing: rgb = acc + T bg, depth = dsum / max(alpha, eps) ---------------------------
+template <typename T>
+void finish_fwd(int64_t P, int C, const T* vals, const T* dsum, const T* Tf, const T* bg, T* rgb, T* feat, T* nrm,
+                T* depth) {
+  const int D = 6 + C;
+  for (int64_t p = 0; p < P; ++p) {
+    const T* v = vals + p * D;
+    for (int c = 0; c < 3; ++c) rgb[3 * p + c] = v[c] + Tf[p] * bg[c];
+    for (int c = 0; c < C; ++c) feat[(int64_t)C * p + c] = v[3 + c];
+    for (int c = 0; c < 3; ++c) nrm[3 * p + c] = v[3 + C + c];
+    depth[p] = dsum[p] / std::max(T(1) - Tf[p], T(1e-10));
+  }
+}
+
+template <typename T>
+void finish_bwd(int64_t P, int C, const T* dsum, const T* Tf, const T* bg, const T* g_rgb, const T* g_feat,
+                const T* g_nrm, const T* g_depth, const T* g_alpha, T* g_vals, T* g_dsum, T* g_alpha_eff) {
+  const int D = 6 + C;
+  for (int64_t p = 0; p < P; ++p) {
+    T* gv = g_vals + p * D;
+    T ga = g_alpha[p];
+    for (int c = 0; c < 3; ++c) {
+      gv[c] = g_rgb[3 * p + c];
+      ga -= g_rgb[3 * p + c] * bg[c];  // d(T bg)/d(alpha) = -bg
+    }
+    for (int c = 0; c < C; ++c) gv[3 + c] = g_feat[(int64_t)C * p + c];
+    for (int c = 0; c < 3; ++c) gv[3 + C + c] = g_nrm[3 * p + c];
+    const T a = T(1) - Tf[p];
+    const bool live = a > T(1e-10);
+    const T ac = live ? a : T(1e-10);
+    g_dsum[p] = g_depth[p] / ac;
+    if (live) ga -= g_depth[p] * dsum[p] / (ac * ac);
+    g_alpha_eff[p] = ga;
+  }
+}
+
 Params make_params(int N, int D, int W, int H, int ts, int tiles_x, int tiles_y, int nthreads, double near,
                    double amin, double amax, double tmin, double lp) {
   return Params{N, D, W, H, ts, tiles_x, tiles_y, nthreads, near, amin, amax, tmin, lp};
@@ -427,9 +560,31 @@ extern "C" void gear_fill_tiles(int N, int W, int H, int ts, int tiles_x, int ti
                                 const int32_t* bbox, const int64_t* offsets, int64_t* ids) {
   fill_tiles(make_params(N, 0, W, H, ts, tiles_x, tiles_y, 1, 0, 0, 0, 0, 0), order, bbox, offsets, ids);
 }
+#define GEAR_EXTRA(SFX, T)                                                                                   \
+  extern "C" void gear_project_fwd_##SFX(int64_t N, int C, const T* cam, const T* means, const T* quats,         \
+                                         const T* scales, const T* colors, const T* feats, T* M, T* depth,       \
+                                         int8_t* flip, T* vals) {                                                \
+    project_fwd<T>(N, C, cam, means, quats, scales, colors, feats, M, depth, flip, vals);                        \
+  }                                                                                                              \
+  extern "C" void gear_project_bwd_##SFX(int64_t N, int C, const T* cam, const T* means, const T* quats,         \
+                                         const T* scales, const int8_t* flip, const T* gM, const T* gV,          \
+                                         T* g_means, T* g_quats, T* g_scales) {                                  \
+    project_bwd<T>(N, C, cam, means, quats, scales, flip, gM, gV, g_means, g_quats, g_scales);                   \
+  }                                                                                                              \
+  extern "C" void gear_finish_fwd_##SFX(int64_t P, int C, const T* vals, const T* dsum, const T* Tf, const T* bg, \
+                                        T* rgb, T* feat, T* nrm, T* depth) {                                     \
+    finish_fwd<T>(P, C, vals, dsum, Tf, bg, rgb, feat, nrm, depth);                                              \
+  }                                                                                                              \
+  extern "C" void gear_finish_bwd_##SFX(int64_t P, int C, const T* dsum, const T* Tf, const T* bg,               \
+                                        const T* g_rgb, const T* g_feat, const T* g_nrm, const T* g_depth,      \
+                                        const T* g_alpha, T* g_vals, T* g_dsum, T* g_alpha_eff) {                \
+    finish_bwd<T>(P, C, dsum, Tf, bg, g_rgb, g_feat, g_nrm, g_depth, g_alpha, g_vals, g_dsum, g_alpha_eff);      \
+  }
+GEAR_EXTRA(f32, float)
+GEAR_EXTRA(f64, double)
 GEAR_FWD(gear_raster_fwd_f32, float)
 GEAR_FWD(gear_raster_fwd_f64, double)
 GEAR_BWD(gear_raster_bwd_f32, float)
 GEAR_BWD(gear_raster_bwd_f64, double)
 
-extern "C" int gear_raster_abi_version() { return 4; }
+extern "C" int gear_raster_abi_version() { return 5; }
