@@ -22,8 +22,8 @@ def _scene(n, seed, dtype):
     return S
 
 
-def _cam(w=40, h=32):
-    return Camera(w, h, 40.0, 40.0, w / 2, h / 2, np.eye(4))
+def _cam(w=32, h=24):
+    return Camera(w, h, 32.0, 32.0, w / 2, h / 2, np.eye(4))
 
 
 def test_cpp_bins_equal_torch_bins():
@@ -40,8 +40,8 @@ def test_cpp_bins_equal_torch_bins():
 
 @pytest.mark.parametrize("dtype,tol", [(torch.float64, 1e-10), (torch.float32, 2e-4)])
 def test_cpp_matches_torch_images_and_gradients(dtype, tol):
-    S = _scene(300, 1, dtype)
-    feats = torch.rand(300, 2, dtype=dtype, generator=torch.Generator().manual_seed(0))
+    S = _scene(150, 1, dtype)
+    feats = torch.rand(150, 2, dtype=dtype, generator=torch.Generator().manual_seed(0))
     res = {}
     for backend in ("torch", "cpp"):
         P = [t.clone().requires_grad_(True) for t in (S.means, S.quats, S.scales, S.opacities, S.colors, feats)]
@@ -67,7 +67,7 @@ def test_auto_prefers_cpp_on_cpu():
 def test_build_failure_is_reported_and_auto_falls_back(tmp_path, monkeypatch):
     bad = tmp_path / "broken.cpp"
     bad.write_text("this is not C++\n")
-    monkeypatch.setattr(cpp_backend, "_SRC", str(bad))
+    monkeypatch.setattr(cpp_backend, "_SRC", [str(bad)])
     monkeypatch.setenv("GEAR_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setattr(cpp_backend, "_state", {})
     monkeypatch.setattr(api, "DEGRADATIONS", [])

@@ -91,7 +91,7 @@ def bench_render(n: int, res: int, backend: str, repeats: int = 5, device="cpu")
     for rep in range(repeats + 1):
         params = [t.clone().requires_grad_(True) for t in (S0.means, S0.quats, S0.scales, S0.opacities, S0.colors)]
         f = feats.clone().requires_grad_(True)
-        if rep == 1:
+        if rep == 0:  # peak over the first call (later calls reuse the allocator's pages)
             if cuda:
                 torch.cuda.reset_peak_memory_stats()
                 base = torch.cuda.memory_allocated()

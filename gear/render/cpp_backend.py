@@ -1,12 +1,18 @@
-"""Compiled CPU rasterizer (csrc/raster2dgs.cpp): same maths as torch_backend, hand-written backward.
+"""Compiled CPU renderer (csrc/raster2dgs.cpp): same maths as project.py + torch_backend.py, with a
+hand-written backward end to end.
+
+One autograd Function (``_Render``) runs projection (quaternion -> ray transform M, camera-facing
+normals), exact screen bounds, tile binning (counting sort by centre depth), splat-major per-tile
+compositing with early termination, and the image finishing (background, depth / alpha); its
+backward walks each tile back to front (3DGS style) and chains dL/dM to means / quats / scales.
+Only a handful of torch calls remain, which matters on a small shared CPU where every parallel
+torch op pays a thread-barrier.
 
 Built automatically on first use with the system C++ compiler (``$CXX`` or ``g++``, ``-O3
 -march=native``, std::thread over tiles) into a per-user cache
 (``$GEAR_CACHE_DIR`` or ``~/.cache/gear-twin``/render_cpp/<hash>/); later processes reuse it.
 Plain C ABI called through ctypes with tensor data pointers, so no torch headers, ninja or ABI
 matching are needed and a build takes a few seconds. ``GEAR_RENDER_NO_CPP=1`` disables it.
-Projection and binning stay in torch (project.py), so autograd carries the kernel's gradients
-wrt the ray transforms M, opacities and values back to means / quats / scales / features.
 """
 from __future__ import annotations
 
@@ -26,7 +32,9 @@ import torch
 from gear.render.project import Projected, RasterSettings
 
 log = logging.getLogger(__name__)
-_SRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "csrc", "raster2dgs.cpp")
+_CSRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "csrc")
+_SRC = [os.path.join(_CSRC, f) for f in ("raster2dgs.cpp", "geometry2dgs.cpp")]
+_HEADERS = [os.path.join(_CSRC, "common.h")]
 _FLAGS = ["-O3", "-march=native", "-fno-math-errno", "-std=c++17", "-shared", "-fPIC", "-pthread"]
 _lock = threading.Lock()
 _state: dict = {}
@@ -47,8 +55,10 @@ def _cpu_id() -> str:
 
 def _build(cxx: str) -> str:
     """Compile (once per source/flags/CPU) and return the shared-library path."""
-    with open(_SRC, "rb") as f:
-        src = f.read()
+    src = b""
+    for path in [*_SRC, *_HEADERS]:
+        with open(path, "rb") as f:
+            src += f.read()
     key = hashlib.sha1(src + " ".join([cxx] + _FLAGS).encode() + _cpu_id().encode()).hexdigest()[:16]
     out_dir = os.path.join(_cache_dir(), key)
     lib = os.path.join(out_dir, "raster2dgs.so")
@@ -61,7 +71,7 @@ def _build(cxx: str) -> str:
             return lib
         fd, tmp = tempfile.mkstemp(suffix=".so", dir=out_dir)
         os.close(fd)
-        cmd = [cxx, *_FLAGS, _SRC, "-o", tmp]
+        cmd = [cxx, *_FLAGS, *_SRC, "-o", tmp]
         log.info("building the C++ render kernel: %s", " ".join(cmd))
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
