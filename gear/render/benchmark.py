@@ -65,6 +65,11 @@ def _bench_camera(res: int):
 def _rss_reset() -> int:
     """Reset the kernel's peak-RSS counter; return current RSS in kB (0 if unsupported)."""
     try:
+        import ctypes
+        ctypes.CDLL("libc.so.6").malloc_trim(0)  # hand freed heap pages back so reuse is not hidden
+    except (OSError, AttributeError):
+        pass
+    try:
         with open("/proc/self/clear_refs", "w") as f:
             f.write("5")
         return _status_kb("VmRSS")
