@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from gear.render.project import RasterSettings, TorchCamera, project, to_torch_camera
@@ -82,7 +83,12 @@ def resolve_backend(backend: str, device: torch.device) -> str:
 def _default_near(surfels: Surfels, cam: TorchCamera) -> float:
     """1% of the median centre depth of surfels in front of the camera (scale-free default)."""
     with torch.no_grad():
-        z = surfels.means.detach() @ cam.w2c[2, :3] + cam.w2c[2, 3]
+        w = cam.w2c[2].detach()
+        if surfels.device.type == "cpu":  # numpy: no intra-op thread hand-offs for this small reduction
+            z = surfels.means.detach().numpy() @ w[:3].numpy() + float(w[3])
+            z = z[z > 0]
+            return 0.01 * float(np.median(z)) if z.size else 1e-6
+        z = surfels.means.detach() @ w[:3] + w[3]
         z = z[z > 0]
         return 0.01 * float(z.median()) if z.numel() else 1e-6
 
