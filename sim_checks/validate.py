@@ -167,6 +167,19 @@ def load_all(files: AssetFiles, checks: list[Check], pybullet_timestep: float = 
     return Loaded(models["mujoco-mjcf"], models["mujoco-urdf"], sess, msgs)
 
 
+def _stage(name: str, group: str, fn, checks: list[Check], timings: dict):
+    """Run one stage; an unexpected error becomes a failing row with its text (and a logged traceback)."""
+    t = time.perf_counter()
+    try:
+        return fn()
+    except Exception as e:  # noqa: BLE001 - the report must say what broke, not crash the whole check
+        log.exception("check stage %s failed", name)
+        checks.append(flag(group, f"{name}-error", False, f"{type(e).__name__}: {e}"))
+        return None
+    finally:
+        timings[name] = time.perf_counter() - t
+
+
 def validate(asset, obj_dir: str | None = None, settings: CheckSettings = CheckSettings(), *, result=None,
              out_dir: str | None = None) -> CheckReport:
     """Check ``asset`` (AssetPaths, URDF path or asset folder) against the capture ``obj_dir``.
@@ -184,25 +197,22 @@ def validate(asset, obj_dir: str | None = None, settings: CheckSettings = CheckS
     messages = list(loaded.messages)
     messages += [f"export degraded: {d}" for d in (files.export_report or {}).get("degraded", [])]
     timings["load"] = time.perf_counter() - t0
-    setup = kinematics.setup(files, loaded, result, checks, messages)
-    if setup is not None:
-        t = time.perf_counter()
-        kinematics.run(setup, loaded, settings, checks)
-        timings["kinematics"] = time.perf_counter() - t
-        t = time.perf_counter()
-        physics.run(setup, loaded, settings, checks)
-        timings["physics"] = time.perf_counter() - t
-    images: list[str] = []
-    per_view: dict = {}
-    if obj_dir is None:
-        messages.append("no observations given (obj_dir=None): observed checks not run")
-        checks.append(flag("observed", "capture", False, "no capture given to compare against"))
-    else:
-        t = time.perf_counter()
-        per_view, images = observed.run(files, obj_dir, setup, settings, checks, messages, out_dir)
-        timings["observed"] = time.perf_counter() - t
-    if loaded.pb is not None:
-        loaded.pb.close()
+    per_view, images = {}, []
+    try:
+        setup = _stage("setup", "kinematics", lambda: kinematics.setup(files, loaded, result, checks, messages),
+                       checks, timings)
+        if setup is not None:
+            _stage("kinematics", "kinematics", lambda: kinematics.run(setup, loaded, settings, checks), checks, timings)
+            _stage("physics", "physics", lambda: physics.run(setup, loaded, settings, checks), checks, timings)
+        if obj_dir is None:
+            messages.append("no observations given (obj_dir=None): observed checks not run")
+            checks.append(flag("observed", "capture", False, "no capture given to compare against"))
+        else:
+            per_view, images = _stage("observed", "observed", lambda: observed.run(
+                files, obj_dir, setup, settings, checks, messages, out_dir), checks, timings) or ({}, [])
+    finally:
+        if loaded.pb is not None:
+            loaded.pb.close()
     timings["total"] = time.perf_counter() - t0
     report = CheckReport(
         asset=os.path.abspath(files.urdf), observed=os.path.abspath(obj_dir) if obj_dir else "",
