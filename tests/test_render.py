@@ -1,4 +1,5 @@
-"""2DGS renderer: analytic footprints, depth, compositing order and float64 gradchecks (torch backend)."""
+"""2DGS renderer: analytic footprints, depth, compositing order and float64 gradchecks (torch reference and
+compiled cpp backend)."""
 import math
 
 import numpy as np
@@ -6,10 +7,13 @@ import pytest
 import torch
 
 from gear.io.types import Camera
-from gear.render import Surfels, render, rigid_transform
+from gear.render import Surfels, cpp_backend, render, rigid_transform
 from gear.render.surfels import quat_multiply, quat_to_rotmat, rotmat_to_quat
 
 F = 50.0
+_CPP_OK, _CPP_WHY = cpp_backend.available()
+# the reference and the compiled kernel must both pass every check
+BACKENDS = ["torch", pytest.param("cpp", marks=pytest.mark.skipif(not _CPP_OK, reason=f"C++ kernel: {_CPP_WHY}"))]
 
 
 def _cam(w=64, h=48, c2w=None):
@@ -27,10 +31,11 @@ def _quat_axis_angle(axis, deg):
     return [math.cos(h), *(math.sin(h) * a)]
 
 
-def test_head_on_surfel_matches_analytic_gaussian_and_depth():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_head_on_surfel_matches_analytic_gaussian_and_depth(backend):
     d, s, o, off = 2.0, 0.2, 0.8, (0.1, -0.05)
     S = _surfels([[off[0], off[1], d]], [[1, 0, 0, 0]], [[s, 1.5 * s]], [o], [[1.0, 0.5, 0.25]])
-    out = render(S, _cam(), backend="torch")
+    out = render(S, _cam(), backend=backend)
     u, v = np.meshgrid(np.arange(64) + 0.5, np.arange(48) + 0.5)
     X, Y = (u - 32) / F * d - off[0], (v - 24) / F * d - off[1]
     G = o * np.exp(-0.5 * (X ** 2 / s ** 2 + Y ** 2 / (1.5 * s) ** 2))
@@ -46,15 +51,16 @@ def test_head_on_surfel_matches_analytic_gaussian_and_depth():
     assert np.allclose(out.normal.numpy(), G[..., None] * np.array([0, 0, -1.0]), atol=1e-6)
 
 
-def test_edge_on_surfel_vanishes_to_lowpass_floor_without_nan():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_edge_on_surfel_vanishes_to_lowpass_floor_without_nan(backend):
     d, s, o = 2.0, 0.3, 0.8
-    head = render(_surfels([[0, 0, d]], [[1, 0, 0, 0]], [[s, s]], [o], [[1, 1, 1]]), _cam(), backend="torch")
+    head = render(_surfels([[0, 0, d]], [[1, 0, 0, 0]], [[s, s]], [o], [[1, 1, 1]]), _cam(), backend=backend)
     floor = o * math.pi  # sum over pixels of o * exp(-|x - c|^2): the 2DGS screen-space low-pass
     for deg in (90.0, 89.99):
         S = _surfels([[0, 0, d]], [_quat_axis_angle([0, 1, 0], deg)], [[s, s]], [o], [[1, 1, 1]])
         for name in ("means", "quats", "scales", "opacities"):
             getattr(S, name).requires_grad_(True)
-        out = render(S, _cam(), backend="torch")
+        out = render(S, _cam(), backend=backend)
         for img in (out.rgb, out.alpha, out.depth, out.normal):
             assert torch.isfinite(img).all()
         mass = float(out.alpha.sum())
@@ -74,13 +80,14 @@ def _plane_surfels(n_side, spacing, centre, R, dtype=torch.float64):
     return _surfels(pts, np.tile(q, (n, 1)), np.full((n, 2), spacing), np.full(n, 0.95), np.full((n, 3), 0.5), dtype)
 
 
-def test_tiled_plane_renders_true_depth():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_tiled_plane_renders_true_depth(backend):
     ang = math.radians(35)
     R = quat_to_rotmat(torch.tensor(_quat_axis_angle([1, 0.3, 0], 35.0), dtype=torch.float64)).numpy()
     centre = np.array([0.0, 0.0, 3.0])
     S = _plane_surfels(56, 0.08, centre, R)
     cam = _cam()
-    out = render(S, cam, backend="torch")
+    out = render(S, cam, backend=backend)
     a = out.alpha[..., 0].numpy()
     inner = a > 0.99
     assert inner.sum() > 0.5 * a.size, inner.mean()
@@ -93,13 +100,14 @@ def test_tiled_plane_renders_true_depth():
     assert ang > 0  # the plane is tilted, so centre depths alone would not pass
 
 
-def test_two_overlapping_surfels_composite_in_depth_order():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_two_overlapping_surfels_composite_in_depth_order(backend):
     near = ([0, 0, 2.0], [1.0, 0, 0])
     far = ([0, 0, 3.0], [0, 0, 1.0])
     for order in ((near, far), (far, near)):
         S = _surfels([order[0][0], order[1][0]], [[1, 0, 0, 0]] * 2, [[0.3, 0.3]] * 2, [0.9, 0.9],
                      [order[0][1], order[1][1]])
-        out = render(S, _cam(), backend="torch")
+        out = render(S, _cam(), backend=backend)
         c = out.rgb[24, 32].numpy()  # pixel centre (32.5, 24.5): tiny offset from both centres
         a_near = 0.9 * math.exp(-0.5 * ((0.5 / F * 2) ** 2 * 2) / 0.09)
         a_far = 0.9 * math.exp(-0.5 * ((0.5 / F * 3) ** 2 * 2) / 0.09)
@@ -135,7 +143,7 @@ def _weights(cam, seed=1):
     return [torch.randn(cam.height, cam.width, c, generator=g, dtype=torch.float64) for c in (3, 1, 1, 3, 2)]
 
 
-@pytest.mark.parametrize("backend", ["torch", "cpp"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_gradcheck_all_parameters(backend):
     cam = _cam(20, 16)
     inputs = [t.requires_grad_(True) for t in _tiny_scene()]
@@ -144,7 +152,8 @@ def test_gradcheck_all_parameters(backend):
     assert torch.autograd.gradcheck(f, inputs, eps=1e-6, atol=1e-5, rtol=1e-4)
 
 
-def test_gradcheck_through_rigid_transform():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_gradcheck_through_rigid_transform(backend):
     cam = _cam(20, 16)
     means, quats, scales, opac, colors, feats = _tiny_scene(3)
     means = means - torch.tensor([0, 0, 0.5], dtype=torch.float64)
@@ -152,7 +161,7 @@ def test_gradcheck_through_rigid_transform():
     w = _weights(cam, 2)
 
     def f(q, t):
-        out = render(rigid_transform(S0, q, t), cam, features=feats, backend="torch")
+        out = render(rigid_transform(S0, q, t), cam, features=feats, backend=backend)
         return (w[0] * out.rgb).sum() + (w[2] * out.depth).sum() + (w[4] * out.features).sum()
 
     q = torch.tensor(_quat_axis_angle([0.2, 1, 0.1], 10.0), dtype=torch.float64, requires_grad=True)
@@ -170,15 +179,16 @@ def test_quaternion_helpers_roundtrip():
     assert torch.allclose(quat_to_rotmat(quat_multiply(a, b)), quat_to_rotmat(a) @ quat_to_rotmat(b), atol=1e-10)
 
 
-def test_rigid_transform_moves_render_like_the_camera_inverse():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_rigid_transform_moves_render_like_the_camera_inverse(backend):
     """Rendering moved surfels == rendering the original from the inversely moved camera."""
     means, quats, scales, opac, colors, _ = _tiny_scene(5)
     S = Surfels(means, quats, scales, opac, colors)
     q = torch.tensor(_quat_axis_angle([0, 1, 0.3], 20.0), dtype=torch.float64)
     t = torch.tensor([0.1, 0.0, 0.2], dtype=torch.float64)
-    moved = render(rigid_transform(S, q, t), _cam(), backend="torch")
+    moved = render(rigid_transform(S, q, t), _cam(), backend=backend)
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = quat_to_rotmat(q).numpy(), t.numpy()
-    ref = render(S, _cam(c2w=np.linalg.inv(T)), backend="torch")
+    ref = render(S, _cam(c2w=np.linalg.inv(T)), backend=backend)
     assert torch.allclose(moved.rgb, ref.rgb, atol=1e-9)
     assert torch.allclose(moved.depth, ref.depth, atol=1e-9)
