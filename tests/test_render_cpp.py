@@ -78,3 +78,16 @@ def test_build_failure_is_reported_and_auto_falls_back(tmp_path, monkeypatch):
     assert any("C++ CPU kernel unavailable" in d for d in api.DEGRADATIONS)
     with pytest.raises(RuntimeError, match="unavailable"):
         render(random_surfels(20, [0, 0, 3.0], 1.0), _cam(), backend="cpp")
+
+
+def test_bench_render_cli_prints_a_row_per_configuration():
+    from typer.testing import CliRunner
+
+    from gear.cli import app
+
+    res = CliRunner().invoke(app, ["bench", "render", "--surfels", "200,400", "--res", "32", "--repeats", "1",
+                                   "-b", "cpp"])
+    assert res.exit_code == 0, res.output
+    rows = [ln.split() for ln in res.output.splitlines() if ln.startswith("cpp")]
+    assert [(r[1], r[2]) for r in rows] == [("200", "32"), ("400", "32")]
+    assert all(float(r[5]) > 0 for r in rows)  # fwd+bwd ms

@@ -273,15 +273,15 @@ void backward(const Params& P, const int64_t* offsets, const int64_t* ids, const
           Eval<T> e;
           if (!evaluate(sp, x, y, lp, r2max, amin, amax, near, e)) continue;
           touched = true;
-          const T a = e.a, om = T(1) - a;
-          Tr[q] = Tr[q] / om;  // transmittance in front of splat i
+          const T a = e.a, iom = T(1) / (T(1) - a);
+          Tr[q] = Tr[q] * iom;  // transmittance in front of splat i
           const T w = a * Tr[q];
           T* Sq = S.data() + (size_t)q * D;
           const T* gq = gC.data() + (size_t)q * D;
-          T g_a = gA[q] * Tf[q] / om + gD[q] * (Tr[q] * e.z - Sz[q] / om);
+          T g_a = gA[q] * Tf[q] * iom + gD[q] * (Tr[q] * e.z - Sz[q] * iom);
           for (int d = 0; d < D; ++d) {
             gv[d] += w * gq[d];
-            g_a += gq[d] * (Tr[q] * vi[d] - Sq[d] / om);
+            g_a += gq[d] * (Tr[q] * vi[d] - Sq[d] * iom);
             Sq[d] += w * vi[d];
           }
           Sz[q] += w * e.z;
