@@ -1,0 +1,361 @@
+"""Coarse part / joint initialization from the two states' surfel centres (GEAR's voxel module).
+
+Seed: voxelize both states in one grid, static = D(V0 ∩ V1), dynamic = V_s minus static, connected
+components, the K largest as parts, transforms by a registration maximizing voxel overlap, planar
+parts (PCA aspect > 3) rotate about the intersection line of their planes in the two states.
+Beyond the seed (see gear.init.scoring): K is estimated when not given, one component holding
+several rigid motions is split (flush drawers), and 180° rotations compete with translations on
+equal terms (both are in the exhaustive rotation × translation search and are scored with free space,
+normals and colours), so a half-turn is not mistaken for a slide.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from gear.init import hypotheses as hyp
+from gear.init import planes, registration, scoring, voxels
+from gear.init.clusters import components
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class InitSettings:
+    """Coarse-init settings (preset table ``[init]``). Lengths are relative to the voxel or object."""
+
+    voxel_frac: float = 0.01
+    """Voxel edge as a fraction of the object's bounding diagonal (the seed's 0.1 / 0.01 of its unit
+    scale are ~4% / ~0.4% of a diagonal). 1% keeps slim drawer fronts (~8% of the diagonal) dynamic
+    after the 1-voxel dilation; flush parts are split by motion, not by a finer grid."""
+    search_factor: int = 2
+    """The FFT rotation × translation search runs on voxels this many times larger."""
+    axis_snap_deg: float = 15.0
+    """Hypotheses whose joint axis is this close to a world / body axis are also tried snapped to it."""
+    split_min_gain: float = 1.0
+    """A further motion inside an already explained component must gain this much per voxel."""
+    hinge_max_dist: int = 3
+    """A revolute hypothesis's axis must pass within this many voxels of an observed point."""
+    split_rounds: int = 2
+    """Rounds of re-searching motions on the unexplained residual of explained components."""
+    dilation: int = 1
+    """Morphological dilation of the static set V0 ∩ V1, in voxels (seed: 1)."""
+    pad_frac: float = 0.35
+    """Grid padding on every side, fraction of the diagonal (room for FFT translations)."""
+    min_cluster_frac: float = 0.002
+    """Components smaller than this fraction of the canonical occupied voxels are ignored."""
+    rotation_step_deg: float = 10.0
+    """Angle step of the rotation search about each candidate axis."""
+    weight_blur: float = 0.5
+    """Gaussian blur (coarse voxels) of the FFT overlap weights."""
+    peaks_per_rotation: int = 2
+    """Translation peaks kept per rotation in the FFT search."""
+    candidates_per_cluster: int = 5
+    """Distinct rotation hypotheses per component refined by ICP and scored."""
+    translation_peaks: int = 4
+    """Distinct pure-translation hypotheses per component (rotation = identity)."""
+    support_dist: float = 0.9
+    """A moved voxel is supported within this many voxels of an other-state point."""
+    normal_cos: float = 0.5
+    """|n·n'| needed for support (unoriented normals)."""
+    color_tol: float | None = 0.35
+    """Max RGB distance for support when both states have colours (None: ignore colour)."""
+    free_margin: float = 1.5
+    """Free space: a voxel centre must lie this many voxels in front of the measured depth."""
+    free_erosion: int = 1
+    """Free space is eroded by this many voxels (a voxel next to occupied / occluded space may hold a
+    surface the other state's cameras never saw, e.g. a nearly closed lid's underside)."""
+    free_min_views: int = 2
+    """Free space needs this many views seeing through the voxel centre."""
+    cost_supported: float = 0.0
+    """Cost of a moved voxel landing on observed surface."""
+    cost_neutral: float = 0.3
+    """Cost of a moved voxel landing in occluded / unobserved space."""
+    cost_violating: float = 1.5
+    """Cost of a moved voxel landing in free space."""
+    coverage_bonus: float = 1.5
+    """Reward per other-state dynamic voxel newly covered by a part."""
+    min_gain: float = 0.5
+    """A part must improve the voxels it takes over by this much on average."""
+    min_moved_frac: float = 0.3
+    """... and this fraction of them must violate free space when left static."""
+    min_part_frac: float = 0.02
+    """... and cover at least this fraction of all canonical dynamic voxels (x relax)."""
+    min_part_voxels: int = 8
+    """... and at least this many voxels."""
+    merge_motion: float = 2.0
+    """Two hypotheses are one part when their motions differ by under this many voxels ..."""
+    merge_gap: float = 3.0
+    """... and their voxels are within this many voxels of each other."""
+    prismatic_below_deg: float = 10.0
+    """Rotation angles below this make the initial guess prismatic (seed's ε)."""
+    planar_aspect: float = 3.0
+    """PCA aspect ratio above which a component is planar (seed: 3)."""
+    icp: bool = True
+    """Refine every hypothesis with point-to-plane ICP (open3d)."""
+    icp_max_jump: float = 3.0
+    """ICP results moving the part by more than this many voxels (mean) from the search are dropped."""
+    icp_points: int = 1500
+    """Source points per cluster used by ICP (random subset, seeded)."""
+    split_min_frac: float = 0.1
+    """A further motion inside an already explained component must take over this fraction of it."""
+
+
+@dataclass(frozen=True)
+class CoarseInit:
+    """Initial part masks and motions on the canonical state."""
+
+    canonical: int
+    """Index (0 = 'start', 1 = 'end') of the canonical state: the one with more dynamic voxels."""
+    labels: np.ndarray = field(repr=False)
+    """[N_c] int64 per canonical input point: 0 static, 1..K movable part."""
+    transforms: np.ndarray = field(repr=False)
+    """[K, 4, 4] float64 rigid motion of each part, canonical state -> other state."""
+    joint_types: tuple[str, ...]
+    """Guessed 'revolute' / 'prismatic' per part."""
+    axes: np.ndarray = field(repr=False)
+    """[K, 3] unit joint axes (revolute: rotation axis; prismatic: direction) in the canonical frame."""
+    origins: np.ndarray = field(repr=False)
+    """[K, 3] a point on each axis (revolute pivot nearest the part centre)."""
+    amounts: np.ndarray = field(repr=False)
+    """[K] motion amount: degrees (revolute) / scene units (prismatic)."""
+    voxel_size: float
+    """Voxel edge used (scene units)."""
+    evidence: dict
+    """Everything the decisions rest on: voxel counts, components, hypotheses, acceptance log."""
+
+    @property
+    def num_parts(self) -> int:
+        return len(self.joint_types)
+
+
+@dataclass(frozen=True)
+class Cloud:
+    """Points of one state with optional unoriented normals and colours."""
+
+    points: np.ndarray = field(repr=False)
+    """[N, 3]."""
+    normals: np.ndarray | None = field(default=None, repr=False)
+    """[N, 3] or None."""
+    colors: np.ndarray | None = field(default=None, repr=False)
+    """[N, 3] in [0, 1] or None."""
+
+
+def _np(x):
+    if x is None:
+        return None
+    if hasattr(x, "detach"):
+        x = x.detach().cpu().numpy()
+    return np.asarray(x, dtype=np.float64)
+
+
+def as_cloud(x, normals=None, colors=None) -> Cloud:
+    """A Cloud from an [N, 3] array / tensor, a Cloud, or a Surfels-like object (``means``, and
+    ``normals()`` / ``colors`` when present)."""
+    if isinstance(x, Cloud):
+        return x
+    if hasattr(x, "means"):
+        pts = _np(x.means)
+        if normals is None and callable(getattr(x, "normals", None)):
+            normals = x.normals()
+        if colors is None and getattr(x, "colors", None) is not None:
+            colors = x.colors
+    else:
+        pts = _np(x)
+    if pts is None or pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 10:
+        raise ValueError(f"coarse_init needs [N, 3] points with N >= 10, got {None if pts is None else pts.shape}")
+    n, c = _np(normals), _np(colors)
+    if c is not None:
+        c = np.clip(c.reshape(len(pts), -1)[:, :3], 0.0, 1.0)
+    return Cloud(pts, None if n is None else n.reshape(len(pts), 3), c)
+
+
+def _normals(cloud: Cloud, radius: float) -> np.ndarray:
+    if cloud.normals is not None:
+        n = cloud.normals
+        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    import open3d as o3d
+
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(cloud.points)))
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=30))
+    return np.asarray(pc.normals)
+
+
+def _other_state(cloud: Cloud, normals, grid, dyn, free, bounds) -> scoring.OtherState:
+    """Representatives of the other state on a half-voxel grid over ``bounds``, with a nearest-point
+    lookup (distance transform)."""
+    lo = bounds[0] - 2.0 * grid.size
+    shape = tuple(int(n) for n in np.ceil((bounds[1] - bounds[0] + 4.0 * grid.size) / (grid.size / 2.0)))
+    fine = voxels.VoxelGrid(lo, grid.size / 2.0, shape)  # type: ignore[arg-type]
+    keys, pts, (nrm, col), _ = voxels.voxel_downsample(fine, cloud.points, normals, cloud.colors)
+    if nrm is not None:
+        nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+    empty = np.ones(fine.shape, dtype=bool)
+    empty[keys[:, 0], keys[:, 1], keys[:, 2]] = False
+    owner = np.zeros(fine.shape, dtype=np.int64)
+    owner[keys[:, 0], keys[:, 1], keys[:, 2]] = np.arange(len(keys))
+    ind = ndimage.distance_transform_edt(empty, return_distances=False, return_indices=True)
+    nearest = owner[ind[0], ind[1], ind[2]]
+    idx = grid.index(pts)
+    ok = grid.inside(idx)
+    lin = np.full(len(idx), -1, dtype=np.int64)
+    lin[ok] = np.ravel_multi_index(idx[ok].T, grid.shape)
+    in_dyn = np.zeros(len(idx), dtype=bool)
+    in_dyn[ok] = dyn[idx[ok, 0], idx[ok, 1], idx[ok, 2]]
+    return scoring.OtherState(pts, nrm, col, np.where(in_dyn, lin, -1), free, fine, nearest)
+
+
+def _search_axes(static_pts: np.ndarray) -> list[np.ndarray]:
+    """World axes plus the principal axes of the static body (joints follow the object's frame)."""
+    if len(static_pts) < 10:
+        return list(np.eye(3))
+    _, V = np.linalg.eigh(np.cov((static_pts - static_pts.mean(0)).T))
+    return registration.unique_directions(list(np.eye(3)) + [V[:, i] for i in range(3)], 10.0)
+
+
+def coarse_init(points0, points1, num_parts: int | None = None, settings: InitSettings = InitSettings(), *,
+                views0=None, views1=None, normals0=None, normals1=None, colors0=None, colors1=None) -> CoarseInit:
+    """Initial part labels and motions from the two states' points (surfel centres or depth points).
+
+    ``points0`` / ``points1``: [N, 3] arrays / tensors or Surfels of state 0 ('start') and 1 ('end').
+    ``views0`` / ``views1``: the states' train ``gear.io.Views`` (cameras, depth, alpha); they give the
+    free space that tells a moved part from one that is merely hidden in the other state. Without them
+    free space is approximated as 'far from every other-state point' (logged, recorded in evidence).
+    ``num_parts``: K when known; otherwise estimated. Deterministic.
+    """
+    s = settings
+    clouds = [as_cloud(points0, normals0, colors0), as_cloud(points1, normals1, colors1)]
+    b = voxels.robust_bounds(np.concatenate([c.points for c in clouds]))  # [2, 3]
+    diag = float(np.linalg.norm(b[1] - b[0]))
+    v = s.voxel_frac * diag
+    grid = voxels.make_grid([c.points for c in clouds], v, s.pad_frac)
+    occ = [voxels.occupancy(grid, c.points) for c in clouds]
+    static, dyn0, dyn1 = voxels.dynamic_sets(occ[0], occ[1], s.dilation)
+    dyn = [dyn0, dyn1]
+    canon = 0 if dyn0.sum() >= dyn1.sum() else 1
+    o = 1 - canon
+    ev: dict = dict(diagonal=diag, voxel_size=v, grid_shape=list(grid.shape),
+                    occupied=[int(x.sum()) for x in occ], static=int((occ[0] & occ[1]).sum()),
+                    dynamic=[int(dyn0.sum()), int(dyn1.sum())], canonical=canon, degraded=[])
+    free = _free(grid, occ[o], [views0, views1][o], b, ev, s)
+    nrm = [_normals(c, 2.0 * v) for c in clouds]
+    other = _other_state(clouds[o], nrm[o], grid, dyn[o], free, b)
+    keys, cent, (kn, kc), inverse = voxels.voxel_downsample(grid, clouds[canon].points, nrm[canon], clouds[canon].colors)
+    if kn is not None:
+        kn = kn / np.maximum(np.linalg.norm(kn, axis=1, keepdims=True), 1e-12)
+    ctx = _context(grid, occ, dyn[o], free, other, clouds[o].points, nrm[o], o, ev, s)
+    global _LAST_CONTEXT
+    _LAST_CONTEXT = ctx  # for debugging / tests of the search
+    lab_grid, clusters = components(dyn[canon], max(3, int(s.min_cluster_frac * len(keys))))
+    key_lab = lab_grid[keys[:, 0], keys[:, 1], keys[:, 2]]  # [M] component of each canonical voxel
+    rng = np.random.default_rng(0)
+    evals, ident, centers, rows, fulls, raws = [], [], [], [], [], []
+    for ci, cl in enumerate(clusters):
+        r = np.flatnonzero(key_lab == cl.id)
+        full = (cent[r], None if kn is None else kn[r], None if kc is None else kc[r])
+        raw = clouds[canon].points[np.isin(inverse, r)]
+        if len(raw) > s.icp_points:
+            raw = raw[rng.choice(len(raw), s.icp_points, replace=False)]
+        ident.append(scoring.evaluate(np.eye(4), *full, other, grid, s)[0])
+        if np.mean(ident[-1] >= s.cost_violating) >= 0.5 * s.min_moved_frac:  # else hidden, not moved
+            evals += hyp.hypotheses(ctx, ci, full, full, raw)
+        centers.append(cent[r])
+        rows.append(r)
+        fulls.append(full)
+        raws.append(raw)
+    sel = _select(ctx, evals, ident, centers, fulls, clouds[canon].points, inverse, rows, num_parts, ev)
+    parts, vlabels, decisions = sel
+    ev["clusters"] = [dict(id=cl.id, voxels=len(r), size_frac=round(float(cl.size_frac), 4),
+                           identity_violating=round(float(np.mean(i >= s.cost_violating)), 3))
+                      for cl, r, i in zip(clusters, rows, ident)]
+    ev["decisions"] = decisions
+    ev["num_parts_estimated"] = len(parts) if num_parts is None else None
+    return _assemble(canon, inverse, rows, vlabels, parts, centers, v, ev, s)
+
+
+def _free(grid, occ_o, views_o, bounds, ev, s: InitSettings) -> np.ndarray:
+    """Free space of the other state (from its views, else approximated; recorded)."""
+    v = grid.size
+    if views_o is not None:
+        free = voxels.free_space(grid, views_o, s.free_margin * v, s.free_min_views, bounds)
+        free &= ~occ_o
+        if s.free_erosion > 0:  # voxels touching non-free space may hold an unobserved surface
+            free = ndimage.binary_erosion(free, structure=voxels.ball(1), iterations=s.free_erosion, border_value=1)
+    else:
+        msg = "no views of the other state: free space approximated as 'farther than 2 voxels from its points'"
+        log.warning(msg)
+        ev["degraded"].append(msg)
+        free = ~ndimage.binary_dilation(occ_o, structure=voxels.ball(1), iterations=2)
+    ev["free_voxels"] = int(free.sum())
+    return free
+
+
+def _context(grid, occ, dyn_o, free, other, pts_o, nrm_o, o, ev, s: InitSettings) -> hyp.SearchContext:
+    cg = hyp.coarse_grid(grid, s.search_factor)
+    w = hyp.pool(hyp.overlap_weights(occ[o], dyn_o, free, s), cg, s.search_factor)
+    w = ndimage.gaussian_filter(w, sigma=s.weight_blur)  # tolerant to aliasing of thin surfaces
+    st_pts = grid.origin + (np.argwhere(occ[0] & occ[1]) + 0.5) * grid.size
+    axes = _search_axes(st_pts)
+    ev["search_axes"] = [np.round(a, 4).tolist() for a in axes]
+    target = registration.target_cloud(pts_o, nrm_o, 2.0 * grid.size).voxel_down_sample(grid.size)
+    return hyp.SearchContext(grid, cg, w, registration.rotation_set(axes, s.rotation_step_deg), other, target,
+                             hyp.near_object(occ[0] | occ[1], s.hinge_max_dist), s, axes)
+
+
+def _select(ctx, evals, ident, centers, fulls, canon_pts, inverse, rows, num_parts, ev):
+    """Greedy part selection, re-searching motions on the residual of explained clusters (flush parts)."""
+    s = ctx.settings
+    for rnd in range(s.split_rounds + 1):
+        parts, vlabels, decisions, cur = scoring.select_parts(evals, ident, centers, ctx.grid, s, max_parts=num_parts)
+        if rnd == s.split_rounds:
+            break
+        new = []
+        for ci, (lab, c) in enumerate(zip(vlabels, cur)):
+            if not lab.any():
+                continue
+            resid = (c > s.cost_supported) & (ident[ci] >= s.cost_violating) & (lab == 0) | \
+                    ((lab > 0) & (c >= s.cost_violating))
+            if resid.sum() < max(s.min_part_voxels, s.split_min_frac * len(lab)):
+                continue
+            sub = tuple(None if a is None else a[resid] for a in fulls[ci])
+            raw = canon_pts[np.isin(inverse, rows[ci][resid])]
+            new += [dataclasses.replace(e, source=e.source + f"+split{rnd + 1}")
+                    for e in hyp.hypotheses(ctx, ci, sub, fulls[ci], raw[: s.icp_points])]
+        if not new:
+            break
+        evals = evals + new
+    if num_parts is not None and len(parts) < num_parts:
+        msg = f"only {len(parts)} of the requested {num_parts} parts pass the thresholds; relaxed them 4x"
+        log.warning(msg)
+        ev["degraded"].append(msg)
+        parts, vlabels, decisions, _ = scoring.select_parts(evals, ident, centers, ctx.grid, s, relax=0.25,
+                                                            max_parts=num_parts)
+    return parts, vlabels, decisions
+
+
+def _assemble(canon, inverse, rows, vlabels, parts, centers, v, ev, s: InitSettings) -> CoarseInit:
+    key_part = np.zeros(int(inverse.max()) + 1 if len(inverse) else 0, dtype=np.int64)
+    for r, lab in zip(rows, vlabels):
+        key_part[r] = lab
+    labels = np.where(inverse >= 0, key_part[np.maximum(inverse, 0)], 0)
+    Ts, types, axes, origins, amounts = [], [], [], [], []
+    for k, p in enumerate(parts, start=1):
+        mine = np.concatenate([c[lab == k] for c, lab in zip(centers, vlabels)])
+        g = planes.joint_from_transform(p["T"], mine.mean(0), s.prismatic_below_deg)
+        Ts.append(p["T"])
+        types.append(g.type)
+        axes.append(g.axis)
+        origins.append(g.origin)
+        amounts.append(g.amount)
+    ev["parts"] = [dict(type=t, amount=round(float(a), 4), gain=round(float(p["gain"]), 2), source=p["source"],
+                        clusters=[int(c) for c in p["clusters"]], voxels=int((labels == k).sum()))
+                   for k, (t, a, p) in enumerate(zip(types, amounts, parts), start=1)]
+    K = len(parts)
+    return CoarseInit(canonical=canon, labels=labels, transforms=np.array(Ts).reshape(K, 4, 4),
+                      joint_types=tuple(types), axes=np.array(axes).reshape(K, 3),
+                      origins=np.array(origins).reshape(K, 3), amounts=np.array(amounts).reshape(K),
+                      voxel_size=v, evidence=ev)

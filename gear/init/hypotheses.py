@@ -1,0 +1,193 @@
+"""Motion hypotheses for one dynamic cluster: exhaustive voxel-overlap search on a coarse grid, plane
+hinges for planar parts, each polished by an exact local translation search, ICP and a prismatic
+snap, and filtered by the hinge prior (a revolute axis passes next to the object it belongs to)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from gear.init import planes, registration, scoring
+from gear.init.voxels import VoxelGrid
+
+
+@dataclass(frozen=True)
+class SearchContext:
+    """Everything hypothesis generation needs besides the cluster."""
+
+    grid: VoxelGrid
+    """Fine grid (labels, scoring)."""
+    coarse: VoxelGrid
+    """Coarse grid of the FFT search."""
+    weights: np.ndarray = field(repr=False)
+    """[X', Y', Z'] coarse overlap weights."""
+    rotations: list = field(repr=False)
+    """[3, 3] rotations searched."""
+    other: scoring.OtherState = field(repr=False)
+    """The other state's observations."""
+    target_pc: object = field(repr=False)
+    """open3d PointCloud of the other state (ICP target)."""
+    near_object: np.ndarray = field(repr=False)
+    """[X, Y, Z] bool: fine voxels within the hinge distance of any observed point (either state)."""
+    settings: object = field(repr=False)
+    """gear.init.coarse.InitSettings."""
+    axes: list = field(default_factory=list, repr=False)
+    """[3] candidate joint axis directions (world + the static body's principal axes)."""
+
+
+def coarse_grid(grid: VoxelGrid, factor: int) -> VoxelGrid:
+    """Same origin, voxels ``factor`` times larger, FFT-friendly shape."""
+    from scipy.fft import next_fast_len
+
+    shape = tuple(int(next_fast_len(-(-n // factor), real=True)) for n in grid.shape)
+    return VoxelGrid(grid.origin, grid.size * factor, shape)  # type: ignore[arg-type]
+
+
+def pool(fine: np.ndarray, coarse: VoxelGrid, factor: int) -> np.ndarray:
+    """Block mean of a fine [X, Y, Z] array onto ``coarse`` (zero padded)."""
+    out = np.zeros(tuple(n * factor for n in coarse.shape), dtype=np.float64)
+    out[: fine.shape[0], : fine.shape[1], : fine.shape[2]] = fine
+    X, Y, Z = coarse.shape
+    return out.reshape(X, factor, Y, factor, Z, factor).mean(axis=(1, 3, 5))
+
+
+def overlap_weights(occ_o, dyn_o, free_o, s) -> np.ndarray:
+    """[X, Y, Z] fine weights: the per-voxel cost saving over 'neutral' (see gear.init.scoring)."""
+    w = np.zeros(occ_o.shape)
+    w[free_o] = s.cost_neutral - s.cost_violating
+    w[occ_o] = s.cost_neutral - s.cost_supported
+    w[dyn_o] += s.coverage_bonus
+    return w
+
+
+def hinge_ok(ctx: SearchContext, T: np.ndarray) -> bool:
+    """False for a revolute motion whose axis line passes nowhere near the observed object."""
+    s = ctx.settings
+    R = T[:3, :3]
+    if registration.rotation_angle(R) < s.prismatic_below_deg:
+        return True
+    g = planes.joint_from_transform(T, ctx.grid.origin + 0.5 * ctx.grid.size * np.asarray(ctx.grid.shape), 0.0)
+    n = int(np.linalg.norm(np.asarray(ctx.grid.shape))) * 2
+    ts = (np.arange(-n, n + 1) * 0.5) * ctx.grid.size
+    samples = g.origin + ts[:, None] * g.axis
+    return bool(ctx.grid.lookup(ctx.near_object, samples, outside=False).any())
+
+
+def near_object(occ_any: np.ndarray, radius: int) -> np.ndarray:
+    """Dilation of the union occupancy by ``radius`` voxels."""
+    return ndimage.binary_dilation(occ_any, structure=np.ones((3, 3, 3), bool), iterations=max(radius, 1))
+
+
+def hypotheses(ctx: SearchContext, ci: int, search, full, raw: np.ndarray) -> list[scoring.Evaluation]:
+    """Scored hypotheses for cluster ``ci``.
+
+    ``search`` = (pts, normals, colors) the motion is searched for (the cluster, or a residual piece of
+    it); ``full`` = the same for the whole cluster, which each result is evaluated on; ``raw`` [R, 3]
+    input points of ``search`` for ICP."""
+    s, v = ctx.settings, ctx.grid.size
+    pts, nrm, col = search
+    # translations (prismatic family) and rotations (revolute family) each get their own quota, so
+    # neither family crowds the other out of the candidate list
+    slides = registration.fft_search(pts, ctx.weights, ctx.coarse, ctx.rotations[:1], s.translation_peaks)
+    turns = registration.fft_search(pts, ctx.weights, ctx.coarse, ctx.rotations[1:], s.peaks_per_rotation)
+    cands = registration.distinct(slides, pts, 1.0 * ctx.coarse.size, s.translation_peaks)
+    cands += registration.distinct(turns, pts, 1.0 * ctx.coarse.size, s.candidates_per_cluster)
+    Ts = [(c.T, "fft") for c in cands]
+    plane = planes.fit_plane(pts) if len(pts) >= 10 else None
+    if plane is not None and plane.aspect > s.planar_aspect and cands:
+        y = pts @ cands[0].T[:3, :3].T + cands[0].T[:3, 3]
+        d, j = ctx.other.query(y)
+        dst = ctx.other.points[j[d < s.support_dist * v]]
+        if len(dst) >= 10 and planes.fit_plane(dst).aspect > s.planar_aspect:
+            Ts += [(T, "plane") for T in planes.plane_hinge_candidates(pts, dst)]
+
+    def score(T):
+        cost, covers = scoring.evaluate(T, pts, nrm, col, ctx.other, ctx.grid, s)
+        return float(cost.sum()) - s.coverage_bonus * len(np.unique(covers[covers >= 0]))
+
+    out = []
+    for T, src in Ts:
+        T = revolute_projection(T, s.prismatic_below_deg)
+        variants = [(local_search(T, score, v), src + "+local")]
+        if s.icp:
+            Ti = registration.icp_refine(raw, ctx.target_pc, T, 1.5 * v)
+            # ICP is a local polish: a jump means a degenerate (sliding) fit, e.g. a drawer whose sides
+            # the other state never saw; keep the search result then
+            if registration.transform_distance(Ti, T, pts) <= s.icp_max_jump * v:
+                Ti = revolute_projection(Ti, s.prismatic_below_deg)
+                variants.append((local_search(Ti, score, v), src + "+icp+local"))
+        for Tv, sv in list(variants):  # the object's own axes are the likeliest joint axes: try them
+            Ta = snap_to_axes(Tv, ctx.axes, s.axis_snap_deg, pts.mean(0), s.prismatic_below_deg)
+            if Ta is not None:
+                variants.append((local_search(Ta, score, v), sv + "+axis"))
+        for Tv, sv in list(variants):
+            if not 0 < registration.rotation_angle(Tv[:3, :3]) < s.prismatic_below_deg:
+                continue
+            snap = np.eye(4)  # same mean displacement, no rotation, then translation-only ICP
+            t0 = (pts @ Tv[:3, :3].T + Tv[:3, 3] - pts).mean(0)
+            snap[:3, 3] = registration.translation_icp(pts, ctx.other.query, ctx.other.points, ctx.other.normals,
+                                                       t0, 1.5 * v)
+            variants.append((local_search(snap, score, v), sv + "+snap"))
+        variants = [(Tv, sv) for Tv, sv in variants if hinge_ok(ctx, Tv)]
+        if not variants:
+            continue
+        Tv, sv = min(variants, key=lambda x: score(x[0]))
+        cost, covers = scoring.evaluate(Tv, *full, ctx.other, ctx.grid, s)
+        out.append(scoring.Evaluation(ci, Tv, cost, covers, sv))
+    return out
+
+
+def revolute_projection(T: np.ndarray, prismatic_below_deg: float) -> np.ndarray:
+    """A rotation hypothesis as a 1-DoF revolute motion: drop the translation along the rotation axis
+    (a hinge does not screw). Small rotations (prismatic family) are returned unchanged."""
+    if registration.rotation_angle(T[:3, :3]) < prismatic_below_deg:
+        return T
+    g = planes.joint_from_transform(T, np.zeros(3), prismatic_below_deg)
+    out = T.copy()
+    out[:3, 3] -= (out[:3, 3] @ g.axis) * g.axis
+    return out
+
+
+def snap_to_axes(T: np.ndarray, axes: list, max_deg: float, center: np.ndarray, prismatic_below_deg: float):
+    """``T`` with its joint axis replaced by the nearest of ``axes`` when within ``max_deg`` (same
+    angle / pivot, or same slide length); None when no axis is that close or it already is one."""
+    g = planes.joint_from_transform(T, center, prismatic_below_deg)
+    if not axes:
+        return None
+    cos = [abs(float(g.axis @ a)) for a in axes]
+    k = int(np.argmax(cos))
+    if cos[k] < np.cos(np.radians(max_deg)) or cos[k] > 1 - 1e-9:
+        return None
+    a = axes[k] * np.sign(g.axis @ axes[k])
+    out = np.eye(4)
+    if g.type == "prismatic":
+        out[:3, 3] = a * (T[:3, 3] @ a)
+        return out
+    return planes.rotation_about_line(a, g.origin, np.radians(g.amount))
+
+
+def local_search(T, score, v: float, steps=(0.5, 0.25), max_rounds: int = 4):
+    """Hill-climb the translation of ``T`` (26 neighbours, then the 6 face neighbours at the finer
+    step, in voxels) by exact score."""
+    best, T = score(T), T.copy()
+    axis = None
+    if registration.rotation_angle(T[:3, :3]) >= 10.0:  # revolute: moves stay perpendicular to the axis
+        axis = planes.joint_from_transform(T, np.zeros(3), 0.0).axis
+    offs26 = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)])
+    offs6 = np.concatenate([np.eye(3), -np.eye(3)])
+    for si, step in enumerate(steps):
+        offs = offs26 if si == 0 else offs6
+        for _ in range(max_rounds):
+            improved = False
+            for o in offs:
+                Tn = T.copy()
+                Tn[:3, 3] += o * step * v
+                if axis is not None:
+                    Tn[:3, 3] -= (Tn[:3, 3] @ axis) * axis
+                sc = score(Tn)
+                if sc < best - 1e-9:
+                    best, T, improved = sc, Tn, True
+            if not improved:
+                break
+    return T

@@ -1,0 +1,160 @@
+"""How well a rigid motion explains a dynamic cluster, and the greedy choice of the set of motions
+(movable parts) that explains all clusters — which is how K is estimated and merged flush parts split.
+
+Each canonical dynamic voxel, moved by a hypothesis T into the other state, is
+- supported: it lands on the other state's observed surface (near a point, normals and colours agree);
+- violating: it lands in space the other state's cameras see through (free space);
+- neutral: otherwise (occluded or unobserved space; e.g. a closed drawer's hidden sides).
+Costs are (supported, neutral, violating) = settings.cost_*. Identity (the static part) is the
+baseline; a hypothesis is accepted as a movable part when the voxels it takes over improve by at
+least ``min_gain`` on average, enough of them were violating at identity (the part really moved),
+and it is at least ``min_part_frac`` of the object. Covering other-state dynamic voxels that no part
+has covered yet earns ``coverage_bonus`` per voxel.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class OtherState:
+    """The other state's observations as the scorer needs them."""
+
+    points: np.ndarray = field(repr=False)
+    """[M, 3] representative points (one per fine cell)."""
+    normals: np.ndarray | None = field(repr=False)
+    """[M, 3] unit normals (unoriented) or None."""
+    colors: np.ndarray | None = field(repr=False)
+    """[M, 3] colours in [0, 1] or None."""
+    dyn_voxel: np.ndarray = field(repr=False)
+    """[M] int64 linear voxel id of each point when it lies in a dynamic voxel, else -1."""
+    free: np.ndarray = field(repr=False)
+    """[X, Y, Z] bool free space."""
+    fine: object = field(repr=False)
+    """VoxelGrid at half the voxel size over the same region."""
+    nearest: np.ndarray = field(repr=False)
+    """[X', Y', Z'] int64 index of the representative point nearest to each fine cell."""
+
+    def query(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(distance [n], index [n]) of a near-nearest representative of each point (cell lookup of a
+        distance transform; exact up to half a fine cell). Points outside the grid get inf."""
+        idx = self.fine.index(y)
+        ok = self.fine.inside(idx)
+        j = np.zeros(len(y), dtype=np.int64)
+        j[ok] = self.nearest[idx[ok, 0], idx[ok, 1], idx[ok, 2]]
+        d = np.linalg.norm(y - self.points[j], axis=1)
+        d[~ok] = np.inf
+        return d, j
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Per-voxel costs of one hypothesis on one cluster."""
+
+    cluster: int
+    """Index into the cluster list."""
+    T: np.ndarray = field(repr=False)
+    """[4, 4] canonical -> other."""
+    cost: np.ndarray = field(repr=False)
+    """[n] cost per cluster voxel."""
+    covers: np.ndarray = field(repr=False)
+    """[n] linear id of the other-state dynamic voxel each supported voxel lands on, -1 if none."""
+    source: str = ""
+    """Which generator proposed it ('fft', 'plane', 'snap')."""
+
+
+def evaluate(T, pts, normals, colors, other: OtherState, grid, settings) -> tuple[np.ndarray, np.ndarray]:
+    """Costs [n] and covered dynamic voxel ids [n] of moving ``pts`` [n, 3] by ``T``."""
+    v = grid.size
+    y = pts @ T[:3, :3].T + T[:3, 3]  # [n, 3]
+    d, j = other.query(y)
+    sup = d < settings.support_dist * v
+    if normals is not None and other.normals is not None:
+        n = normals @ T[:3, :3].T
+        sup &= np.abs(np.sum(n * other.normals[j], axis=1)) >= settings.normal_cos
+    if colors is not None and other.colors is not None and settings.color_tol is not None:
+        sup &= np.linalg.norm(colors - other.colors[j], axis=1) <= settings.color_tol
+    free = grid.lookup(other.free, y, outside=True).astype(bool)
+    cost = np.where(sup, settings.cost_supported, np.where(free, settings.cost_violating, settings.cost_neutral))
+    covers = np.where(sup, other.dyn_voxel[j], -1)
+    return cost, covers
+
+
+@dataclass
+class _Part:
+    T: np.ndarray
+    gain: float
+    clusters: list[int]
+    source: str
+
+
+def select_parts(evals: list[Evaluation], identity: list[np.ndarray], centers: list[np.ndarray], grid,
+                 settings, relax: float = 1.0, max_parts: int | None = None):
+    """Greedy set of movable parts explaining the clusters.
+
+    ``identity[c]`` [n_c] are the identity costs of cluster c, ``centers[c]`` [n_c, 3] its voxel
+    centroids. Returns (parts: list of dict(T, gain, clusters, source), labels: list of [n_c] int
+    arrays with 0 = static and 1..K = part, log: list of dicts of every acceptance decision,
+    final costs: list of [n_c] arrays).
+    """
+    cur = [c.copy() for c in identity]
+    labels = [np.zeros(len(c), dtype=np.int64) for c in identity]
+    covered: set[int] = set()
+    parts: list[_Part] = []
+    total = sum(len(c) for c in identity)
+    min_vox = max(settings.min_part_voxels, int(settings.min_part_frac * relax * total))
+    decisions = []
+    used = set()
+    while max_parts is None or len(parts) < max_parts:
+        best = None
+        for e_i, e in enumerate(evals):
+            if e_i in used:
+                continue
+            c = e.cluster
+            sw = e.cost < cur[c] - 1e-9
+            n_sw = int(sw.sum())
+            if n_sw < min_vox or (labels[c].any() and n_sw < settings.split_min_frac * relax * len(cur[c])):
+                continue
+            new_cov = set(np.unique(e.covers[sw & (e.covers >= 0)]).tolist()) - covered
+            gain = float((cur[c] - e.cost)[sw].sum()) + settings.coverage_bonus * len(new_cov)
+            moved = float(np.mean(identity[c][sw] >= settings.cost_violating))
+            g_min = settings.split_min_gain if labels[c].any() else settings.min_gain
+            ok = gain / n_sw >= g_min * relax and moved >= settings.min_moved_frac * relax
+            if ok and (best is None or gain > best[0]):
+                best = (gain, e_i, sw, new_cov, moved, n_sw)
+        if best is None:
+            break
+        gain, e_i, sw, new_cov, moved, n_sw = best
+        e = evals[e_i]
+        used.add(e_i)
+        k = _merge_target(parts, e, labels, centers, grid, settings)
+        if k is None:
+            parts.append(_Part(e.T, gain, [e.cluster], e.source))
+            k = len(parts)
+        else:
+            parts[k - 1].gain += gain
+            parts[k - 1].clusters.append(e.cluster)
+        cur[e.cluster][sw] = e.cost[sw]
+        labels[e.cluster][sw] = k
+        covered |= new_cov
+        decisions.append(dict(cluster=int(e.cluster), part=int(k), gain=round(gain, 2), voxels=n_sw,
+                              gain_per_voxel=round(gain / n_sw, 3), moved_frac=round(moved, 3),
+                              new_coverage=len(new_cov), source=e.source))
+    return [p.__dict__ for p in parts], labels, decisions, cur
+
+
+def _merge_target(parts, e: Evaluation, labels, centers, grid, settings) -> int | None:
+    """1-based index of an existing part with (nearly) the same motion adjacent to ``e``'s voxels."""
+    from gear.init.clusters import min_distance
+    from gear.init.registration import transform_distance
+
+    pts = centers[e.cluster]
+    for k, p in enumerate(parts, start=1):
+        if transform_distance(p.T, e.T, pts) > settings.merge_motion * grid.size:
+            continue
+        mine = np.concatenate([centers[c][labels[c] == k] for c in p.clusters] + [np.zeros((0, 3))])
+        if min_distance(pts, mine) <= settings.merge_gap * grid.size:
+            return k
+    return None

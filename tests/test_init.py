@@ -1,0 +1,166 @@
+"""Coarse part / joint initialization (gear.init) against ground truth we generate.
+
+Unit tests run on synthetic point sets; the end-to-end tests synthesize procedural objects at low
+resolution (sim_checks.synth), back-project the train depth of both states and require the right
+number of movable parts without K and every initial axis within 10° of ground truth (matched as in
+gear.metrics)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gear.init import InitSettings, coarse_init
+from gear.init import planes, registration, voxels
+from gear.init.clusters import components
+
+
+def _plate(n=40, size=(0.5, 0.02, 0.8), rng=None):
+    """Points on the surface of a thin box (a door-like plate) at the origin."""
+    rng = rng or np.random.default_rng(0)
+    p = rng.uniform(-0.5, 0.5, (n * n, 3)) * np.asarray(size)
+    p[:, 1] = np.where(rng.random(len(p)) < 0.5, -size[1] / 2, size[1] / 2)
+    return p
+
+
+def test_dynamic_sets_and_components():
+    grid = voxels.VoxelGrid(np.zeros(3), 1.0, (12, 12, 12))
+    a = np.zeros(grid.shape, bool)
+    b = np.zeros(grid.shape, bool)
+    a[2:5, 2:5, 2:5] = b[2:5, 2:5, 2:5] = True  # common block -> static
+    a[8:10, 8:10, 8:10] = True  # only in state 0 -> dynamic, far from the static block
+    b[0:2, 9:11, 0:2] = True
+    static, d0, d1 = voxels.dynamic_sets(a, b, 1)
+    assert static[1, 1, 1] and static[5, 5, 5] and not static[8, 8, 8]
+    assert d0.sum() == 8 and d1.sum() == 8 and not (d0 & static).any()
+    lab, cl = components(d0 | d1, 1)
+    assert len(cl) == 2 and {c.voxels.shape[0] for c in cl} == {8}
+
+
+def test_plane_intersection_recovers_hinge():
+    rng = np.random.default_rng(1)
+    p0 = _plate(rng=rng) + [0.25, 0.0, 0.4]  # hinge line x=0, y=0 (vertical z axis)
+    T = planes.rotation_about_line(np.array([0.0, 0.0, 1.0]), np.zeros(3), np.radians(70))
+    p1 = p0 @ T[:3, :3].T + T[:3, 3]
+    assert planes.fit_plane(p0).aspect > 3
+    cands = planes.plane_hinge_candidates(p0, p1)
+    best = min(cands, key=lambda C: np.abs(p0 @ C[:3, :3].T + C[:3, 3] - p1).max())
+    g = planes.joint_from_transform(best, p0.mean(0), 10.0)
+    assert g.type == "revolute" and abs(g.amount - 70) < 1.0
+    assert abs(abs(g.axis[2]) - 1) < 1e-3 and np.linalg.norm(g.origin[:2]) < 0.02
+    assert planes.plane_intersection(planes.fit_plane(p0), planes.fit_plane(p0 + [0, 0.3, 0])) is None
+
+
+def test_joint_from_transform_types():
+    T = np.eye(4)
+    T[:3, 3] = [0.0, -0.2, 0.0]
+    g = planes.joint_from_transform(T, np.zeros(3), 10.0)
+    assert g.type == "prismatic" and np.allclose(np.abs(g.axis), [0, 1, 0]) and abs(g.amount - 0.2) < 1e-12
+    R = planes.rotation_about_line(np.array([1.0, 0, 0]), np.array([0, 0.3, 0.1]), np.pi)  # a half turn
+    g = planes.joint_from_transform(R, np.array([0.0, 0.5, 0.1]), 10.0)
+    assert g.type == "revolute" and abs(g.amount - 180) < 1e-6
+    assert registration.rotation_angle(R[:3, :3]) > 179.9
+    assert np.linalg.norm(np.cross(g.origin - [0, 0.3, 0.1], [1, 0, 0])) < 1e-9  # pivot on the axis
+
+
+def test_fft_search_finds_rotation_and_translation():
+    rng = np.random.default_rng(2)
+    src = np.concatenate([_plate(30, rng=rng), [[0.2, -0.05, 0.3]] * 30 + rng.normal(0, 0.01, (30, 3))])
+    T = planes.rotation_about_line(np.array([0.0, 0.0, 1.0]), np.array([0.3, 0.0, 0.0]), np.radians(60))
+    dst = src @ T[:3, :3].T + T[:3, 3]
+    grid = voxels.make_grid([src, dst], 0.03, 0.3)
+    w = voxels.occupancy(grid, dst).astype(float)
+    rots = registration.rotation_set([np.array([0.0, 0.0, 1.0])], 10.0)
+    best = registration.fft_search(src, w, grid, rots, 1)[0]
+    err = np.linalg.norm(src @ best.T[:3, :3].T + best.T[:3, 3] - dst, axis=1).mean()
+    assert err < 2 * grid.size, err
+    assert abs(registration.rotation_angle(best.T[:3, :3]) - 60) < 1e-6
+
+
+# --------------------------------------------------------------------------- end to end
+def _synth_points(name, tmp_path, res=96, views=24):
+    """Synthesize ``name`` at low resolution; return (scene, [DepthPoints per state], gt)."""
+    from gear.io import load_gt, load_scene
+    from gear.recon.init_from_depth import depth_points, fuse, object_diagonal
+    from sim_checks.synth import SynthSettings, synthesize
+
+    out = str(tmp_path / name)
+    synthesize(name, out, SynthSettings(views=views, test_views=0, res=res))
+    scene = load_scene(out, load_test=False)
+    pts = []
+    for st in scene.states:
+        dp = depth_points(st.train)
+        pts.append(fuse(dp, 0.004 * object_diagonal(dp.points)))
+    return scene, pts, load_gt(out)
+
+
+def _check(name, tmp_path, settings=InitSettings()):
+    from gear.metrics import JointMotion, match_joints
+
+    scene, pts, gt = _synth_points(name, tmp_path)
+    ci = coarse_init(pts[0].points, pts[1].points, None, settings, views0=scene.states[0].train,
+                     views1=scene.states[1].train, normals0=pts[0].normals, normals1=pts[1].normals,
+                     colors0=pts[0].colors, colors1=pts[1].colors)
+    assert ci.labels.shape == (len(pts[ci.canonical].points),)
+    assert ci.transforms.shape == (ci.num_parts, 4, 4) and set(np.unique(ci.labels)) <= set(range(ci.num_parts + 1))
+    gts = [JointMotion(j.type, np.array(j.axis), np.array(j.origin), j.end - j.start) for j in gt.joints]
+    preds = [JointMotion(t, a, o, 0.0) for t, a, o in zip(ci.joint_types, ci.axes, ci.origins)]
+    recs = match_joints(preds, gts)
+    msg = f"{name}: found {ci.joint_types} {np.round(ci.amounts, 3)}; matches {recs}; {ci.evidence['decisions']}"
+    assert ci.num_parts == len(gts), msg
+    assert ci.evidence["num_parts_estimated"] == len(gts)
+    assert all(r["status"] == "matched" and r["axis_ang"] <= 10.0 for r in recs), msg
+    for k in range(1, ci.num_parts + 1):  # every part owns a real share of the canonical points
+        assert (ci.labels == k).sum() > 0.01 * len(ci.labels), msg
+    return ci
+
+
+# a lighter search for the default suite (coarser rotation steps, fewer hypotheses); the slow tests
+# run the defaults
+QUICK = InitSettings(voxel_frac=0.015, rotation_step_deg=15.0, candidates_per_cluster=3, translation_peaks=2,
+                     split_rounds=1)
+
+
+def test_coarse_init_cabinet_door(tmp_path):
+    ci = _check("cabinet_door", tmp_path, QUICK)
+    assert ci.joint_types == ("revolute",)
+
+
+def test_coarse_init_drawer(tmp_path):
+    ci = _check("drawer", tmp_path, QUICK)
+    assert ci.joint_types == ("prismatic",)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["cabinet_door", "drawer", "table_drawers"])
+def test_coarse_init_defaults(name, tmp_path):
+    ci = _check(name, tmp_path)
+    assert set(ci.joint_types) == {"prismatic" if "drawer" in name else "revolute"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["laptop", "washer", "fridge", "oven", "storage_multi", "drawers_flush", "box_flip"])
+def test_coarse_init_every_object(name, tmp_path):
+    _check(name, tmp_path)
+
+
+@pytest.mark.slow
+def test_coarse_init_scale_free(tmp_path):
+    """The same object at 3x the size gives the same decisions (thresholds are relative)."""
+    from gear.io import load_scene
+    from gear.io.types import Camera, Views
+
+    scene, pts, _ = _synth_points("drawer", tmp_path)
+    k = 3.0
+    views = []
+    for st in scene.states:
+        v = st.train
+        cams = tuple(Camera(c.width, c.height, c.fx, c.fy, c.cx, c.cy,
+                            np.block([[c.c2w[:3, :3], k * c.c2w[:3, 3:]], [np.zeros((1, 3)), np.ones((1, 1))]]))
+                     for c in v.cameras)
+        views.append(Views(cams, v.rgb, v.alpha, v.depth * k))
+    a = coarse_init(pts[0].points, pts[1].points, None, QUICK, views0=scene.states[0].train, views1=scene.states[1].train)
+    b = coarse_init(k * pts[0].points, k * pts[1].points, None, QUICK, views0=views[0], views1=views[1])
+    assert a.num_parts == b.num_parts == 1 and a.joint_types == b.joint_types
+    assert abs(b.amounts[0] - k * a.amounts[0]) < 0.05 * k * a.amounts[0]
+    assert abs(b.voxel_size - k * a.voxel_size) < 1e-9 * k
+    del load_scene
