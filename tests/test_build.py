@@ -8,18 +8,15 @@ import json
 import math
 import os
 import re
+import shutil
 
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from _build_helpers import leftovers, tiny_scene
+from _build_helpers import CUT, leftovers, tiny_scene
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
-
-CUT = ["--set", "em.iterations=200", "--set", "em.alternate_every=50", "--set", "em.classify_at=100"]
-"""Iteration cuts on top of the fast preset for the tiny scene (fields every EMSettings has)."""
-
 
 def build_args(scene: str, out: str, *extra: str) -> list[str]:
     return ["build", scene, "-o", os.path.join(out, "asset.urdf"), "--preset", "fast", "--seed", "3", *CUT, *extra]
@@ -100,7 +97,17 @@ def test_asset_loads_in_both_simulators(built):
         joints = [p.getJointInfo(body, i, physicsClientId=cid) for i in range(p.getNumJoints(body, physicsClientId=cid))]
         rev = [j for j in joints if j[2] == p.JOINT_REVOLUTE]
         assert len(rev) == 1
-        assert _angle_deg(rev[0][13], gt.axis) < 3.0  # joint axis in the (world-aligned) link frame
+        # world axis = the rotation axis of the link frame when the joint turns (frame conventions aside)
+        from scipy.spatial.transform import Rotation
+
+        def link_rot(q):
+            p.resetJointState(body, rev[0][0], q, physicsClientId=cid)
+            return Rotation.from_quat(p.getLinkState(body, rev[0][0], computeForwardKinematics=True,
+                                                     physicsClientId=cid)[5])
+
+        rotvec = (link_rot(0.3) * link_rot(0.0).inv()).as_rotvec()
+        assert abs(np.linalg.norm(rotvec) - 0.3) < 1e-6
+        assert _angle_deg(rotvec, gt.axis) < 3.0
     finally:
         p.disconnect(cid)
 
@@ -145,7 +152,7 @@ def test_settings_toml_repeats_the_run(built):
     saved = json.load(open(os.path.join(out, "settings.json")))
     again = resolve_settings(os.path.join(out, "settings.toml"), [], saved["run"]["seed"], None, "cpu")
     assert json.loads(json.dumps(again.sections())) == saved["settings"]
-    assert saved["run"]["sets"] == CUT[1::2] and saved["settings"]["em"]["iterations"] == 200
+    assert saved["run"]["sets"] == [c.split("=", 1)[1] for c in CUT] and saved["settings"]["em"]["iterations"] == 10
 
 
 def test_export_is_deterministic(built, tmp_path):
@@ -180,3 +187,38 @@ def test_build_is_deterministic(built, tmp_path):
     assert j1 == j2
     for f in ("asset.urdf", "asset.xml"):
         assert open(os.path.join(out, f), "rb").read() == open(os.path.join(out2, f), "rb").read(), f
+
+
+def _replay(result_dir: str):
+    """A stand-in for gear.reconstruct.reconstruct returning the module build's real output (saves a rerun)."""
+    import trimesh
+
+    from gear.io.result import load_result, part_mesh_path
+
+    def replay(scene, settings, num_parts=None, out_dir=None, progress=None):
+        res = load_result(result_dir)
+        shutil.copytree(os.path.join(result_dir, "renders"), os.path.join(out_dir, "renders"))
+        meshes = {(p.index, s): trimesh.load(part_mesh_path(result_dir, res, p.index, s), process=False)
+                  for p in res.parts for s in p.meshes}
+        return res, meshes
+
+    return replay
+
+
+def test_failed_check_writes_asset_marked_failed(built, tmp_path, monkeypatch):
+    """A check that fails (an impossible IoU bound) -> exit 1, the asset is still written, marked FAILED;
+    --overwrite replaces the previous folder only once the new one is complete."""
+    import gear.reconstruct
+
+    scene, out, _ = built
+    monkeypatch.setattr(gear.reconstruct, "reconstruct", _replay(os.path.join(out, "result")))
+    out3 = tmp_path / "out3"
+    out3.mkdir()
+    (out3 / "old.txt").write_text("previous build")
+    res = invoke(build_args(scene, str(out3), "--set", "check.iou_min=1.01", "--overwrite"))
+    assert res.exit_code == 1, res.output
+    assert "FAILED" in res.output and "iou" in res.output.lower()
+    assert (out3 / "FAILED").is_file() and (out3 / "asset.urdf").is_file() and not (out3 / "old.txt").exists()
+    assert json.load(open(out3 / "build.json"))["status"] == "failed"
+    assert "FAILED" in (out3 / "report.html").read_text()
+    assert leftovers(str(tmp_path)) == []

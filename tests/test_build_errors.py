@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 from typer.testing import CliRunner
 
-from _build_helpers import copy_scene, leftovers, tiny_scene, tree_snapshot
+from _build_helpers import CUT, copy_scene, leftovers, tiny_scene, tree_snapshot
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -197,3 +197,17 @@ def test_view_without_viser_gives_install_hint(tmp_path, monkeypatch):
     assert res.exit_code == 2 and "pip install 'gear-twin[viz]'" in res.output, res.output
     res = CliRunner().invoke(app, ["view", str(tmp_path / "missing.urdf")])
     assert res.exit_code == 2 and "no URDF" in res.output, res.output
+
+
+def test_output_must_not_hold_the_capture(scene, tmp_path, no_heavy_work):
+    s = copy_scene(scene, tmp_path / "cap")
+    before = tree_snapshot(s)
+    res = run([s, "-o", tmp_path / "asset.urdf", "--overwrite"])  # OUT = tmp_path, which holds the capture
+    assert_input_error(res, "holds the capture")
+    assert tree_snapshot(s) == before
+
+
+def test_num_parts_larger_than_what_moves(scene, existing_out):
+    """One door moves; asking for 4 movable parts stops after the coarse init with NumPartsError."""
+    res = build_bad(scene, existing_out, "--num-parts", "4", "--preset", "fast", *CUT)
+    assert_input_error(res, "--num-parts 4", "move")

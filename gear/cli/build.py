@@ -275,8 +275,9 @@ def run_build(obj_dir: str, out: str, eff: Effective, overwrite: bool, console) 
     if not out.endswith(".urdf") or os.path.basename(out) == ".urdf":
         raise InputError(f"-o must name the URDF file to write (…/asset.urdf), got {out!r}")
     final = check_writable(os.path.dirname(os.path.abspath(out)), overwrite)
-    if os.path.realpath(final) == os.path.realpath(obj_dir):
-        raise InputError(f"the output folder {final!r} is the capture folder; choose another -o")
+    cap, dst = os.path.realpath(obj_dir), os.path.realpath(final)
+    if cap == dst or cap.startswith(dst + os.sep):
+        raise InputError(f"the output folder {final!r} holds the capture {obj_dir!r}; choose another -o")
     t0 = time.perf_counter()
     with StageProgress(console) as prog:
         prog.start("inputs", f"loading {obj_dir}")
@@ -319,7 +320,7 @@ def build(
 
     from gear.errors import InputError
 
-    console = Console(stderr=True)
+    console = Console(stderr=True, soft_wrap=True)  # long paths stay on one line (copy-pasteable)
     try:
         eff = resolve_settings(preset, set_, seed, num_parts, device)
         outcome = run_build(obj_dir, out, eff, overwrite, console)

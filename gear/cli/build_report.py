@@ -253,7 +253,7 @@ def write_html(out_dir: str, scene, result, asset_report: dict, check, outcome, 
         "<h2>Joint axes over the object</h2>", _figs(axes, "45%"),
         "<h2>Input views (RGB | depth)</h2>", _figs(inputs),
         "<h2>Part segmentation per state</h2>", _figs(segs, "45%") or "<p>(no renders)</p>",
-        html_section(check, out_dir),
+        html_section(check, os.path.dirname(check.out_dir) if check.out_dir else out_dir),  # final paths
         "<h2>What degraded</h2>", f"<ul>{degraded}</ul>",
         f"<h3>Check notes</h3><ul>{notes}</ul>" if notes else "",
         "<h2>Timings (s)</h2>", _table(["stage", "seconds"], timing_rows(outcome, result, check)),
