@@ -200,6 +200,19 @@ def mesh_stage(scene, g: list, init, prep, parts: list, s: MeshSettings, degrade
     return meshes, out_parts
 
 
+def check_motion(init, num_parts: int | None) -> None:
+    """Stop before EM when the coarse init finds no moving part (NoMotionError) or fewer moving parts
+    than ``num_parts`` even with its relaxed thresholds (NumPartsError)."""
+    from gear.errors import NoMotionError, NumPartsError
+
+    if init.num_parts == 0:
+        raise NoMotionError("no part moves between the two states: the coarse init found no moving cluster "
+                            f"(dynamic voxels per state: {init.evidence.get('dynamic')})")
+    if num_parts is not None and init.num_parts < num_parts:
+        raise NumPartsError(f"--num-parts {num_parts}, but only {init.num_parts} part(s) move between the states "
+                            "(even with relaxed thresholds); pass a smaller --num-parts or omit it to estimate K")
+
+
 def reconstruct(scene, settings: PipelineSettings, num_parts: int | None = None, out_dir: str | None = None,
                 progress=None):
     """Parts, joints and part meshes of a two-state ``scene`` (gear.io.Scene).
@@ -217,6 +230,7 @@ def reconstruct(scene, settings: PipelineSettings, num_parts: int | None = None,
         g = fit_states(scene, settings.recon, say)
     with timer("coarse_init"):
         init = init_stage(scene, g, num_parts, settings.init)
+    check_motion(init, num_parts)
     degraded += list(init.evidence.get("degraded", []) if isinstance(init.evidence, dict) else [])
     with timer("em"):
         em, prep = em_stage(scene, g, init, settings.em, degraded, say)
