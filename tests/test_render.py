@@ -145,7 +145,7 @@ def _weights(cam, seed=1):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_gradcheck_all_parameters(backend):
-    cam = _cam(20, 16)
+    cam = _cam(16, 12)
     inputs = [t.requires_grad_(True) for t in _tiny_scene()]
     f = _loss_fn(backend, cam, _weights(cam))
     assert float(render(Surfels(*[t.detach() for t in inputs[:5]]), cam, backend=backend).alpha.sum()) > 5
