@@ -88,6 +88,37 @@ def geometric_relabel(means: np.ndarray, labels: np.ndarray, transforms: np.ndar
     return out, int((out != labels).sum())
 
 
+def connected_cleanup(means: np.ndarray, labels: np.ndarray, radius: float) -> tuple[np.ndarray, int]:
+    """A rigid part is one connected body: for every movable part keep the largest connected piece of its
+    surfels (neighbours within ``radius``); every other piece goes to the part most of its neighbours
+    belong to (static when none). Returns (labels, changed)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    out = labels.copy()
+    tree = cKDTree(means)
+    for k in range(1, int(labels.max()) + 1):
+        idx = np.nonzero(out == k)[0]
+        if len(idx) < 2:
+            continue
+        pairs = cKDTree(means[idx]).query_pairs(radius, output_type="ndarray")
+        g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(idx), len(idx)))
+        n, comp = connected_components(g, directed=False)
+        if n < 2:
+            continue
+        keep = np.bincount(comp).argmax()
+        for c in range(n):
+            if c == keep:
+                continue
+            piece = idx[comp == c]
+            nb = tree.query_ball_point(means[piece], radius * 2)
+            votes = np.concatenate([out[np.asarray(j, dtype=np.int64)] for j in nb])
+            votes = votes[votes != k]
+            out[piece] = np.bincount(votes).argmax() if len(votes) else 0
+    return out, int((out != labels).sum())
+
+
 def logits_from_labels(labels: torch.Tensor, num_parts: int, magnitude: float) -> torch.Tensor:
     """[N] long -> [N, K+1] logits with ``magnitude`` on the labelled part, 0 elsewhere."""
     out = torch.zeros(len(labels), num_parts)

@@ -13,7 +13,7 @@ import torch
 from gear.em.blend import hard_motion, knn_indices, move, render_view, view_loss
 from gear.em.data import ViewSet
 from gear.em.dualquat import dq_from_matrix, dq_to_matrix
-from gear.em.estep import estep_loss, geometric_relabel, logits_from_labels, run_estep
+from gear.em.estep import connected_cleanup, estep_loss, geometric_relabel, logits_from_labels, run_estep
 from gear.em.icp import DepthCloud, orient_normals
 from gear.em.mstep import classify_parts, icp_warm_start, project_motions, run_mstep, surfel_normals
 from gear.em.settings import EMSettings
@@ -142,6 +142,7 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
     logits = logits_from_labels(inp.labels, k1, s.logit_init)
     dqs = dq_from_matrix(torch.from_numpy(np.asarray(inp.transforms, dtype=np.float64))).float()
     neighbors = knn_indices(inp.surfels.means, s.knn_neighbors)
+    spacing = float(np.median((inp.surfels.means - inp.surfels.means[neighbors[:, 0]]).norm(dim=1)))
     means = inp.surfels.means.detach().double().numpy()
     normals = surfel_normals(inp.surfels.quats.detach().double()).numpy()
     if inp.cloud_canonical is not None:
@@ -168,10 +169,15 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
                 if changed:
                     logits = logits_from_labels(torch.from_numpy(new).long(), k1, s.logit_init)
             hist = run_estep(app.surfels, logits, dqs, train, length, boost, neighbors, s, gen, app.params())
+            if s.connected_parts:
+                new, changed = connected_cleanup(means, logits.argmax(1).numpy(), spacing * s.connect_radius)
+                rec["connectivity_relabelled"] = changed
+                if changed:
+                    logits = logits_from_labels(torch.from_numpy(new).long(), k1, s.logit_init)
         elif kind == "M":
             if s.icp_warm_start and inp.cloud_other is not None:
-                dqs, icp_info = icp_warm_start(means, normals, labels.numpy(), dqs.double(), types,
-                                               inp.cloud_other, inp.scale, s)
+                src_p, src_n, src_l = _icp_source(inp, means, normals, labels.numpy(), s)
+                dqs, icp_info = icp_warm_start(src_p, src_n, src_l, dqs.double(), types, inp.cloud_other, inp.scale, s)
                 dqs = dqs.float()
                 rec["icp"] = icp_info
                 best = _checkpoint(app, logits, dqs, types, inp, s, checkpoints, best, start, "icp")
@@ -186,7 +192,7 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
         history.append(rec)
         if progress:
             progress(f"{kind}-step {start}+{length}: loss {rec['loss_last']}")
-        if kind in ("M", "J"):
+        if kind in ("M", "J") or s.select_after_estep:
             best = _checkpoint(app, logits, dqs, types, inp, s, checkpoints, best, start + length, kind)
     if best[1] is None:  # no M-step ran (e.g. zero iterations): the initial iterate
         best = _checkpoint(app, logits, dqs, types, inp, s, checkpoints, best, s.iterations, "final")
@@ -197,6 +203,21 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
     sel = {"criterion": "held-out render loss (test views)", "checkpoints": checkpoints, "chosen": chosen["index"]}
     return EMOutput(chosen["logits"], project_motions(chosen["dqs"], chosen["types"]), chosen["types"],
                     angles, sel, history)
+
+
+def _icp_source(inp: EMInputs, means, normals, labels, s: EMSettings):
+    """ICP source points: the canonical state's observed depth labelled by the nearest surfel (the
+    measurement, not the fitted surfels), or the surfels themselves."""
+    c = inp.cloud_canonical
+    if not s.icp_from_depth or c is None:
+        return means, normals, labels
+    from scipy.spatial import cKDTree
+
+    d, idx = cKDTree(means).query(c.points)
+    near = np.nonzero(d < 3.0 * max(c.spacing, 1e-12) + float(np.median(d)))[0]
+    if len(near) > s.icp_max_points:  # evenly strided subset, deterministic
+        near = near[np.linspace(0, len(near) - 1, s.icp_max_points).astype(np.int64)]
+    return c.points[near], c.normals[near], labels[idx[near]]
 
 
 def _checkpoint(app, logits, dqs, types, inp: EMInputs, s: EMSettings, checkpoints: list, best, it: int, tag: str):

@@ -53,6 +53,16 @@ class EMSettings:
     icp_warm_start: bool = True
     """Warm-start every M-step by point-to-plane ICP of each part's surfels against the other state's
     back-projected depth (a CPU shortcut; the render-loss M-step still runs after it)."""
+    icp_from_depth: bool = True
+    """ICP source = the canonical state's observed depth points, labelled by their nearest surfel
+    (else the surfel centres)."""
+    icp_max_points: int = 40000
+    """At most this many ICP source points (evenly strided)."""
+    connected_parts: bool = True
+    """After each E-step keep each movable part's largest connected piece of surfels (a rigid part is
+    one body); stray pieces go to the part their neighbours belong to."""
+    connect_radius: float = 3.0
+    """Neighbour radius of that connectivity, in multiples of the median surfel spacing."""
     icp_radii: tuple[float, ...] = (0.08, 0.04, 0.02, 0.01, 0.005, 0.003)
     """ICP correspondence radii, relative to the object's bounding diagonal, coarse to fine."""
     icp_iters: int = 15
@@ -69,8 +79,8 @@ class EMSettings:
     """Distance (relative to the bounding diagonal) within which a moved surfel counts as observed."""
     logit_init: float = 4.0
     """Magnitude of the initial logit of a surfel's labelled part."""
-    select_every: int = 0
-    """Held-out render loss is evaluated after every M-step (0) or every N iterations."""
+    select_after_estep: bool = True
+    """Also evaluate the held-out loss (a selection checkpoint) after every E-step, not only M-steps."""
     test_views: int = 0
     """Held-out views per state used for model selection (0 = all)."""
     min_part_surfels: int = 30
