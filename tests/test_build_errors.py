@@ -211,3 +211,19 @@ def test_num_parts_larger_than_what_moves(scene, existing_out):
     """One door moves; asking for 4 movable parts stops after the coarse init with NumPartsError."""
     res = build_bad(scene, existing_out, "--num-parts", "4", "--preset", "fast", *CUT)
     assert_input_error(res, "--num-parts 4", "move")
+
+
+def test_device_cuda(scene, existing_out, monkeypatch, no_heavy_work):
+    """--device cuda: refused (exit 2) without a CUDA device; with one, stages that take a device get it
+    and the others are recorded as running on the CPU."""
+    import torch
+
+    from gear.cli.build import resolve_settings
+
+    if not torch.cuda.is_available():
+        assert_input_error(build_bad(scene, existing_out, "--device", "cuda"), "no CUDA device")
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    eff = resolve_settings("fast", [], None, None, "cuda")
+    assert eff.pipeline.recon.device == "cuda"
+    assert eff.run["notes"] and "em" in eff.run["notes"][0]
+    assert resolve_settings("fast", [], None, None, "cpu").run["notes"] == []

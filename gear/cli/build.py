@@ -115,28 +115,29 @@ def resolve_settings(preset: Optional[str], sets: List[str], seed: Optional[int]
         table = merge(load_preset(preset) if preset else {}, parse_set(sets or []))
         build = _seeded(apply_overrides(BuildSettings(), table.pop("build", None)), seed)
         pipe = pipeline_settings(None, {k: v for k, v in table.items() if k not in ("export", "check")}, seed)
-        pipe = _device_pipeline(pipe, device)
+        pipe, device_notes = _device_pipeline(pipe, device)
         exp = _seeded(apply_overrides(ExportSettings(), table.get("export")), seed)
         chk = _seeded(apply_overrides(CheckSettings(), table.get("check")), seed)
     except (ValueError, FileNotFoundError, TypeError) as e:
         raise InputError(str(e)) from e
     run = {"preset": preset, "preset_file": preset_path(preset) if preset else None, "sets": list(sets or []),
-           "seed": seed, "num_parts": num_parts, "device": device}
+           "seed": seed, "num_parts": num_parts, "device": device, "notes": device_notes}
     return Effective(build, pipe, exp, chk, run)
 
 
 def _device_pipeline(pipe, device: str):
-    """Put ``device`` into every pipeline stage that has a ``device`` field."""
-    changes = {}
+    """Put ``device`` into every pipeline stage that has a ``device`` field; returns (settings, notes)
+    where notes name the stages that have none (they run on the CPU, recorded as a degradation)."""
+    changes, cpu_only = {}, []
     for name in ("recon", "init", "em", "mesh"):
         st = getattr(pipe, name)
         if dataclasses.is_dataclass(st) and "device" in {f.name for f in dataclasses.fields(st)}:
             changes[name] = dataclasses.replace(st, device=device)
-    if device == "cuda" and not changes:
-        import logging
-
-        logging.getLogger(__name__).warning("--device cuda: no pipeline stage takes a device; running on CPU")
-    return dataclasses.replace(pipe, **changes) if changes else pipe
+        else:
+            cpu_only.append(name)
+    notes = [f"--device {device}: stages {cpu_only} have no device setting and run on the CPU"] \
+        if device != "cpu" and cpu_only else []
+    return (dataclasses.replace(pipe, **changes) if changes else pipe), notes
 
 
 def _state_points(views, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -289,7 +290,8 @@ def run_build(obj_dir: str, out: str, eff: Effective, overwrite: bool, console) 
             paths = _stage_export(result, rdir, eff, tmp, final, os.path.basename(out), prog)
             report = _stage_check(paths, obj_dir, rdir, eff, tmp, final, prog)
             prog.start("report", "report.html")
-            degraded = list(dict.fromkeys(list(result.degraded) + list(paths.report.get("degraded", []))))
+            degraded = list(dict.fromkeys(eff.run.get("notes", []) + list(result.degraded)
+                                          + list(paths.report.get("degraded", []))))
             timings = {**prog.timings, "total_before_report": time.perf_counter() - t0}
             outcome = Outcome(final, os.path.join(final, os.path.basename(out)), report.passed,
                               [f"{c.group}:{c.name} {c.detail}".strip() for c in report.failures], timings, degraded,
