@@ -99,7 +99,7 @@ def fit_states(scene, recon_settings, say) -> list:
     out = []
     for i, st in enumerate(scene.states):
         say(f"fitting surfels of state {st.name!r}")
-        out.append(fit_state(scene, i, recon_settings))
+        out.append(fit_state(scene, i, recon_settings).to("cpu"))  # later stages run on the CPU
     return out
 
 
