@@ -38,6 +38,15 @@ class InitSettings:
     """Hypotheses whose joint axis is this close to a world / body axis are also tried snapped to it."""
     split_min_gain: float = 1.0
     """A further motion inside an already explained component must gain this much per voxel."""
+    sweep_check: bool = False
+    """Points that pass through the static body along a hypothesis's own joint path count as violating
+    (off: on oven / box_flip it did not remove the flipped-slab reading, and drawer runners trip it)."""
+    sweep_clearance: float = 0.35
+    """... 'through' = within this many voxels of a static point mid-path."""
+    sweep_until: float = 0.85
+    """... along this fraction of the path (the end rests against the body)."""
+    sweep_max_steps: int = 48
+    """... path samples (at most; ~half a voxel of motion per step)."""
     hinge_max_dist: int = 3
     """A revolute hypothesis's axis must pass within this many voxels of an observed point."""
     split_rounds: int = 2
@@ -62,8 +71,9 @@ class InitSettings:
     """A moved voxel is supported within this many voxels of an other-state point."""
     normal_cos: float = 0.5
     """|n·n'| needed for support (unoriented normals)."""
-    color_tol: float | None = 0.35
-    """Max RGB distance for support when both states have colours (None: ignore colour)."""
+    color_tol: float | None = 0.2
+    """Max RGB distance for support when both states have colours (None: ignore colour); parts have
+    distinct colours, so this keeps identical drawers from being matched to each other's slots."""
     free_margin: float = 1.5
     """Free space: a voxel centre must lie this many voxels in front of the measured depth."""
     free_erosion: int = 1
@@ -247,9 +257,7 @@ def coarse_init(points0, points1, num_parts: int | None = None, settings: InitSe
     keys, cent, (kn, kc), inverse = voxels.voxel_downsample(grid, clouds[canon].points, nrm[canon], clouds[canon].colors)
     if kn is not None:
         kn = kn / np.maximum(np.linalg.norm(kn, axis=1, keepdims=True), 1e-12)
-    ctx = _context(grid, occ, dyn[o], free, other, clouds[o].points, nrm[o], o, ev, s)
-    global _LAST_CONTEXT
-    _LAST_CONTEXT = ctx  # for debugging / tests of the search
+    ctx = _context(grid, occ, dyn[o], free, other, clouds[o].points, nrm[o], o, ev, s, clouds[canon].points)
     lab_grid, clusters = components(dyn[canon], max(3, int(s.min_cluster_frac * len(keys))))
     key_lab = lab_grid[keys[:, 0], keys[:, 1], keys[:, 2]]  # [M] component of each canonical voxel
     rng = np.random.default_rng(0)
@@ -294,7 +302,7 @@ def _free(grid, occ_o, views_o, bounds, ev, s: InitSettings) -> np.ndarray:
     return free
 
 
-def _context(grid, occ, dyn_o, free, other, pts_o, nrm_o, o, ev, s: InitSettings) -> hyp.SearchContext:
+def _context(grid, occ, dyn_o, free, other, pts_o, nrm_o, o, ev, s: InitSettings, pts_static) -> hyp.SearchContext:
     cg = hyp.coarse_grid(grid, s.search_factor)
     w = hyp.pool(hyp.overlap_weights(occ[o], dyn_o, free, s), cg, s.search_factor)
     w = ndimage.gaussian_filter(w, sigma=s.weight_blur)  # tolerant to aliasing of thin surfaces
@@ -302,8 +310,15 @@ def _context(grid, occ, dyn_o, free, other, pts_o, nrm_o, o, ev, s: InitSettings
     axes = _search_axes(st_pts)
     ev["search_axes"] = [np.round(a, 4).tolist() for a in axes]
     target = registration.target_cloud(pts_o, nrm_o, 2.0 * grid.size).voxel_down_sample(grid.size)
+    from scipy.spatial import cKDTree
+
+    st_idx = grid.index(pts_static)
+    ok = grid.inside(st_idx)
+    both = np.zeros(len(pts_static), dtype=bool)
+    both[ok] = (occ[0] & occ[1])[st_idx[ok, 0], st_idx[ok, 1], st_idx[ok, 2]]
+    tree = cKDTree(pts_static[both]) if both.sum() >= 10 else None
     return hyp.SearchContext(grid, cg, w, registration.rotation_set(axes, s.rotation_step_deg), other, target,
-                             hyp.near_object(occ[0] | occ[1], s.hinge_max_dist), s, axes)
+                             hyp.near_object(occ[0] | occ[1], s.hinge_max_dist), s, tree, axes)
 
 
 def _select(ctx, evals, ident, centers, fulls, canon_pts, inverse, rows, num_parts, ev):

@@ -32,6 +32,8 @@ class SearchContext:
     """[X, Y, Z] bool: fine voxels within the hinge distance of any observed point (either state)."""
     settings: object = field(repr=False)
     """gear.init.coarse.InitSettings."""
+    static_tree: object = field(default=None, repr=False)
+    """scipy cKDTree of the static body's points (voxels occupied in both states), for sweep checks."""
     axes: list = field(default_factory=list, repr=False)
     """[3] candidate joint axis directions (world + the static body's principal axes)."""
 
@@ -134,6 +136,10 @@ def hypotheses(ctx: SearchContext, ci: int, search, full, raw: np.ndarray) -> li
             continue
         Tv, sv = min(variants, key=lambda x: score(x[0]))
         cost, covers = scoring.evaluate(Tv, *full, ctx.other, ctx.grid, s)
+        if s.sweep_check:
+            hit = sweep_collisions(Tv, full[0], ctx.static_tree, v, s)
+            cost = np.where(hit, np.maximum(cost, s.cost_violating), cost)
+            covers = np.where(hit, -1, covers)
         out.append(scoring.Evaluation(ci, Tv, cost, covers, sv))
     return out
 
@@ -191,3 +197,35 @@ def local_search(T, score, v: float, steps=(0.5, 0.25), max_rounds: int = 4):
             if not improved:
                 break
     return T
+
+
+def sweep_collisions(T: np.ndarray, pts: np.ndarray, static_tree, v: float, s) -> np.ndarray:
+    """[n] bool: points of the part that pass through the static body on the way from the canonical
+    pose to ``T`` (the joint's own path: a straight slide, or the rotation about the hinge line).
+
+    A point collides when a pose along the first ``s.sweep_until`` of the path comes within
+    ``s.sweep_clearance`` voxels of a static point, unless it starts within a voxel of one or within
+    two voxels of the hinge line (attachment zones).
+    A half-turn read as a slide, or a slab flipped about the wrong line, sweeps through the body."""
+    if static_tree is None or len(pts) == 0:
+        return np.zeros(len(pts), dtype=bool)
+    g = planes.joint_from_transform(T, pts.mean(0), s.prismatic_below_deg)
+    if g.type == "prismatic":
+        path = float(np.linalg.norm(T[:3, 3]))
+    else:
+        r = np.linalg.norm(np.cross(pts - g.origin, g.axis), axis=1).max()
+        path = np.radians(g.amount) * r
+    n = int(min(s.sweep_max_steps, max(2, np.ceil(path / (0.5 * v)))))
+    exempt = static_tree.query(pts, k=1)[0] < v  # already touching the body (runners, hinge side)
+    if g.type == "revolute":
+        exempt |= np.linalg.norm(np.cross(pts - g.origin, g.axis), axis=1) < 2.0 * v  # hinge zone
+    hit = np.zeros(len(pts), dtype=bool)
+    # the last part of the path is left out: a part comes to rest against the body (a closed door)
+    for lam in np.linspace(0.0, s.sweep_until, n + 1)[1:]:
+        if g.type == "prismatic":
+            q = pts + lam * T[:3, 3]
+        else:
+            Tl = planes.rotation_about_line(g.axis, g.origin, lam * np.radians(g.amount))
+            q = pts @ Tl[:3, :3].T + Tl[:3, 3]
+        hit |= static_tree.query(q, k=1)[0] < s.sweep_clearance * v
+    return hit & ~exempt
