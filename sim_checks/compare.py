@@ -110,6 +110,16 @@ def motion_error(M: np.ndarray, M_ref: np.ndarray, centre: np.ndarray) -> tuple[
     return rotation_angle_deg(E), float(np.linalg.norm(E[:3, :3] @ p + E[:3, 3] - p))
 
 
+def screw_pitch(M: np.ndarray) -> float:
+    """Translation of motion M along its own rotation axis (scene units; 0 for a pure rotation about a line
+    or a pure translation). A revolute joint cannot reproduce it."""
+    R = M[:3, :3]
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if np.linalg.norm(w) < 1e-9:
+        return 0.0
+    return float(M[:3, 3] @ (w / np.linalg.norm(w)))
+
+
 def silhouette_iou(a: np.ndarray, b: np.ndarray, thresh: float = 0.5) -> float:
     """IoU of two [H, W] foregrounds (alpha > thresh). Both empty -> 1."""
     A, B = a > thresh, b > thresh

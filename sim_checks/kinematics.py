@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sim_checks.compare import RefJoint, chain_motions, inv, motion_between, motion_error
+from sim_checks.compare import RefJoint, chain_motions, inv, motion_between, motion_error, screw_pitch
 from sim_checks.report import Check, bound, flag
 
 log = logging.getLogger(__name__)
@@ -217,6 +217,9 @@ def _compare(group: str, name: str, motions: dict, ref: dict, setup: Setup, sett
             worst_t, where_t = t, link
     d = max(setup.diagonal, 1e-12)
     extra = f"; links missing: {missing}" if missing else ""
+    pitch = screw_pitch(ref[where_t]) if where_t in ref else 0.0
+    if group == "kinematics" and abs(pitch) > 0.1 * settings.trans_tol * d:
+        extra += f"; the reference motion slides {pitch:.3g} along its rotation axis, which a revolute joint cannot"
     rows = [bound(group, f"{name}/rot", worst_r, settings.rot_tol_deg, unit="deg", detail=f"worst link {where_r}{extra}"),
             bound(group, f"{name}/trans", worst_t / d, settings.trans_tol, unit="rel",
                   detail=f"worst link {where_t}: {worst_t:.3g} scene units{extra}")]

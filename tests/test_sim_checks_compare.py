@@ -120,3 +120,13 @@ def test_depth_edges_mark_jumps_and_silhouette_border_only():
     slanted = np.where(a > 0, 1.0 + 0.01 * np.arange(8)[None, :], 0).astype(np.float32)  # 0.01 per px
     assert not depth_edges(slanted, a, 1, 4.0, f)[3, 3]  # a moderately slanted plane is no edge
     assert not depth_edges(d, a, 0, 4.0, f).any()
+
+
+def test_screw_pitch_is_the_slide_along_the_rotation_axis():
+    from sim_checks.compare import screw_pitch
+
+    M = screw("revolute", np.array([0, 0, 1.0]), np.array([0.3, 0.1, 0]), 0.9)
+    assert screw_pitch(M) == pytest.approx(0.0, abs=1e-12)
+    M[:3, 3] += [0, 0, 0.02]
+    assert screw_pitch(M) == pytest.approx(0.02, abs=1e-12)
+    assert screw_pitch(screw("prismatic", np.array([1.0, 0, 0]), np.zeros(3), 0.5)) == 0.0
