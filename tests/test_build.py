@@ -222,3 +222,23 @@ def test_failed_check_writes_asset_marked_failed(built, tmp_path, monkeypatch):
     assert json.load(open(out3 / "build.json"))["status"] == "failed"
     assert "FAILED" in (out3 / "report.html").read_text()
     assert leftovers(str(tmp_path)) == []
+
+
+def test_view_serves_the_built_asset(built):
+    """With the `viz` extra installed, `gear-twin view`'s server loads the asset with one slider per joint
+    and knows the observed states."""
+    pytest.importorskip("viser")
+    import socket
+
+    from gear.cli.view import _state_values, serve
+
+    _, out, _ = built
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = serve(os.path.join(out, "asset.urdf"), port, "127.0.0.1")
+    try:
+        states = _state_values(os.path.join(out, "asset.urdf"))
+        assert set(states) == {"start", "end"} and all(len(v) == 1 for v in states.values())
+    finally:
+        server.stop()

@@ -28,16 +28,19 @@ def _state_values(urdf_path: str) -> dict[str, dict[str, float]]:
 
 def serve(urdf_path: str, port: int, host: str):
     """Start the viser server with the asset, joint sliders and state buttons; returns the server."""
+    import functools
+
     import numpy as np
     import viser
     import yourdfpy
     from viser.extras import ViserUrdf
 
     urdf = yourdfpy.URDF.load(urdf_path, load_meshes=True, build_scene_graph=True,
-                              filename_handler=lambda f: yourdfpy.filename_handler_relative_to_urdf_file(f, urdf_path))
+                              filename_handler=functools.partial(yourdfpy.filename_handler_relative_to_urdf_file,
+                                                               urdf_fname=urdf_path))
     server = viser.ViserServer(host=host, port=port)
     vu = ViserUrdf(server, urdf_or_path=urdf)
-    sliders = []
+    sliders, ranges = [], []
     names = list(vu.get_actuated_joint_limits().keys())
 
     def update(_=None):
@@ -51,14 +54,15 @@ def serve(urdf_path: str, port: int, host: str):
                                       initial_value=min(max(0.0, lo), hi))
             s.on_update(update)
             sliders.append(s)
+            ranges.append((lo, hi))
     with server.gui.add_folder("Observed states"):
         for state, values in _state_values(urdf_path).items():
             button = server.gui.add_button(state)
 
             def go(_, values=values):
-                for n, s in zip(names, sliders):
+                for n, s, (lo, hi) in zip(names, sliders, ranges):
                     if n in values:
-                        s.value = min(max(values[n], s.min), s.max)
+                        s.value = min(max(values[n], lo), hi)
                 update()
 
             button.on_click(go)
