@@ -227,3 +227,11 @@ def test_device_cuda(scene, existing_out, monkeypatch, no_heavy_work):
     assert eff.pipeline.recon.device == "cuda"
     assert eff.run["notes"] and "em" in eff.run["notes"][0]
     assert resolve_settings("fast", [], None, None, "cpu").run["notes"] == []
+
+
+def test_output_must_not_be_the_current_folder(scene, tmp_path, monkeypatch, no_heavy_work):
+    """`-o asset.urdf --overwrite` would replace the whole current folder: refused."""
+    (tmp_path / "mine.txt").write_text("keep")
+    monkeypatch.chdir(tmp_path)
+    assert_input_error(run([scene, "-o", "asset.urdf", "--overwrite"]), "current folder")
+    assert (tmp_path / "mine.txt").read_text() == "keep"

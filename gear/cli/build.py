@@ -292,9 +292,12 @@ def run_build(obj_dir: str, out: str, eff: Effective, overwrite: bool, console) 
     if not out.endswith(".urdf") or os.path.basename(out) == ".urdf":
         raise InputError(f"-o must name the URDF file to write (…/asset.urdf), got {out!r}")
     final = check_writable(os.path.dirname(os.path.abspath(out)), overwrite)
-    cap, dst = os.path.realpath(obj_dir), os.path.realpath(final)
+    cap, dst, cwd = os.path.realpath(obj_dir), os.path.realpath(final), os.path.realpath(os.getcwd())
     if cap == dst or cap.startswith(dst + os.sep):
         raise InputError(f"the output folder {final!r} holds the capture {obj_dir!r}; choose another -o")
+    if cwd == dst or cwd.startswith(dst + os.sep) or dst == os.path.dirname(dst):
+        raise InputError(f"the output folder {final!r} is the current folder (or holds it); the whole folder is "
+                         "written (and replaced with --overwrite): name a folder of its own, e.g. -o out/asset.urdf")
     t0 = time.perf_counter()
     with StageProgress(console) as prog:
         prog.start("inputs", f"loading {obj_dir}")
