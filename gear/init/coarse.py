@@ -332,8 +332,9 @@ def _select(ctx, evals, ident, centers, fulls, canon_pts, inverse, rows, num_par
         for ci, (lab, c) in enumerate(zip(vlabels, cur)):
             if not lab.any():
                 continue
-            resid = (c > s.cost_supported) & (ident[ci] >= s.cost_violating) & (lab == 0) | \
-                    ((lab > 0) & (c >= s.cost_violating))
+            # moved voxels no accepted motion lands on observed surface (still violating, or only hidden:
+            # e.g. a second door on the same hinge side, over-rotated into the body by the first's motion)
+            resid = (c > s.cost_supported) & (ident[ci] >= s.cost_violating)
             if resid.sum() < max(s.min_part_voxels, s.split_min_frac * len(lab)):
                 continue
             sub = tuple(None if a is None else a[resid] for a in fulls[ci])
