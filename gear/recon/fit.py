@@ -25,13 +25,13 @@ log = logging.getLogger(__name__)
 class ReconSettings:
     """Per-state fit settings (preset table ``[recon]``)."""
 
-    iterations: int = 400
-    """Optimisation steps (one train view each). Paper preset: 30000."""
+    iterations: int = 300
+    """Optimisation steps (one train view each). Defaults = the fast preset; paper preset: 30000."""
     resolution_scale: float = 0.5
     """Images and cameras are resized by this factor for fitting (1.0 = full resolution)."""
     init_voxel_frac: float = 0.006
     """Depth fusion voxel as a fraction of the bounding diagonal (grown to respect max_surfels)."""
-    max_surfels: int = 30000
+    max_surfels: int = 20000
     """Upper bound on the surfel count (initial fusion and densification)."""
     init_scale_mult: float = 0.7
     """Initial tangent std = this × max(fusion voxel, pixel footprint)."""
