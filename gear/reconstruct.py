@@ -131,7 +131,7 @@ def em_stage(scene, g: list, init, s: EMSettings, degraded: list, say):
     degraded += prep.notes
     T = np.concatenate([np.eye(4)[None], np.asarray(init.transforms, dtype=np.float64).reshape(-1, 4, 4)])
     inp = EMInputs(surf, torch.as_tensor(np.asarray(init.labels), dtype=torch.long), T, prep.train_at, prep.test,
-                   prep.cloud_other, scale, prep.cloud_canonical)
+                   prep.cloud_other, scale, prep.cloud_canonical, (None,) + tuple(init.joint_types))
     say(f"EM ({s.schedule}) on {len(surf)} canonical surfels, {T.shape[0] - 1} movable part(s)")
     return run_em(inp, s, progress=say), prep
 

@@ -65,6 +65,7 @@ def reconstruct(
 
 
 def _print_summary(console, result, out: str) -> None:
+    from rich.console import Console
     from rich.table import Table
 
     t = Table(title=f"{len(result.joints)} movable part(s), canonical state {result.canonical_state!r}")

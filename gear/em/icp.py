@@ -25,6 +25,28 @@ class DepthCloud:
     """KD-tree over ``points``."""
     spacing: float = 0.0
     """Median distance between neighbouring points (the data's resolution, scene units)."""
+    views: tuple | None = None
+    """(w2c [V, 4, 4], K [V, 3, 3], depth [V, H, W]) of the views fused, for visibility tests."""
+
+    def visible(self, points: np.ndarray, tol: float) -> np.ndarray:
+        """[N] bool: the point lies on the observed surface (|z - D| < tol) in at least one view; a point
+        hidden behind observed surfaces in every view can have no correspondence in this cloud."""
+        if self.views is None:
+            return np.ones(len(points), dtype=bool)
+        w2c, K, depth = self.views
+        out = np.zeros(len(points), dtype=bool)
+        h, w = depth.shape[1:]
+        for v in range(len(w2c)):
+            pc = points @ w2c[v, :3, :3].T + w2c[v, :3, 3]
+            z = pc[:, 2]
+            zs = np.where(z > 1e-9, z, 1.0)
+            u = np.floor(K[v, 0, 0] * pc[:, 0] / zs + K[v, 0, 2]).astype(np.int64)
+            r = np.floor(K[v, 1, 1] * pc[:, 1] / zs + K[v, 1, 2]).astype(np.int64)
+            ok = (z > 1e-9) & (u >= 0) & (u < w) & (r >= 0) & (r < h)
+            d = np.zeros(len(points))
+            d[ok] = depth[v, r[ok], u[ok]]
+            out |= ok & (d > 0) & (np.abs(d - z) < tol)
+        return out
 
 
 def depth_normals(pts: np.ndarray, valid: np.ndarray, cam_center: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -69,7 +91,8 @@ def depth_cloud(cameras, depth: np.ndarray, alpha: np.ndarray, voxel: float, edg
     ns /= np.maximum(np.linalg.norm(ns, axis=1, keepdims=True), 1e-12)
     tree = cKDTree(ps)
     d, _ = tree.query(ps[:: max(1, len(ps) // 5000)], k=2)
-    return DepthCloud(ps, ns, tree, float(np.median(d[:, 1])))
+    views = (np.stack([c.w2c for c in cameras]), np.stack([c.K for c in cameras]), np.asarray(depth))
+    return DepthCloud(ps, ns, tree, float(np.median(d[:, 1])), views)
 
 
 @dataclass(frozen=True)
@@ -85,12 +108,13 @@ class ICPResult:
 
 
 def _step(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, radius: float,
-          translation_only: bool, min_normal_dot: float):
-    """One Gauss-Newton point-to-plane update; returns (T_new, residuals, inlier count)."""
+          translation_only: bool, min_normal_dot: float, keep: np.ndarray, degenerate: float = 0.0):
+    """One Gauss-Newton point-to-plane update over source points ``keep`` [N] bool; returns
+    (T_new, residuals, inlier count)."""
     p = src @ T[:3, :3].T + T[:3, 3]  # [N, 3]
     n_src = src_n @ T[:3, :3].T
     dist, idx = cloud.tree.query(p, distance_upper_bound=radius)
-    ok = np.isfinite(dist)
+    ok = np.isfinite(dist) & keep
     idx_ok = np.where(ok, idx, 0)
     q, nq = cloud.points[idx_ok], cloud.normals[idx_ok]
     # source normals are oriented outwards (see ``orient_normals``): front never matches back
@@ -104,8 +128,11 @@ def _step(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, 
     J = nq if translation_only else np.concatenate([np.cross(p, nq), nq], axis=1)  # [M, 3|6]
     H = (J * w[:, None]).T @ J
     g = (J * w[:, None]).T @ r
-    H += np.eye(H.shape[0]) * 1e-9 * np.trace(H)
-    x = -np.linalg.solve(H, g)
+    # degeneracy-aware update: directions the data barely constrains (eigenvalue below ``degenerate``
+    # x the largest, e.g. sliding a flush drawer front in its own plane) keep their current value
+    evals, evecs = np.linalg.eigh(H)
+    strong = evals > degenerate * evals.max()
+    x = -(evecs[:, strong] @ ((evecs[:, strong].T @ g) / evals[strong]))
     dT = np.eye(4)
     if translation_only:
         dT[:3, 3] = x
@@ -117,7 +144,7 @@ def _step(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, 
 
 def icp_refine(src: np.ndarray, src_normals: np.ndarray, cloud: DepthCloud, T0: np.ndarray, scale: float,
                radii: tuple[float, ...] = (0.05, 0.02, 0.01, 0.005), iters_per_radius: int = 10,
-               translation_only: bool = False, min_normal_dot: float = 0.5) -> ICPResult:
+               translation_only: bool = False, min_normal_dot: float = 0.5, degenerate: float = 0.0) -> ICPResult:
     """Trimmed point-to-plane ICP of points src [N, 3] (normals [N, 3]) onto ``cloud`` from T0 [4, 4].
     ``radii`` are correspondence radii relative to ``scale`` (the object's bounding diagonal), coarse to
     fine, never below 3x the cloud's point spacing (the data's resolution). With ``translation_only`` the
@@ -126,8 +153,12 @@ def icp_refine(src: np.ndarray, src_normals: np.ndarray, cloud: DepthCloud, T0: 
     r, n_in = np.zeros(0), 0
     floor = 3.0 * cloud.spacing
     for rad in radii:
+        radius = max(rad * scale, floor)
+        # only points that the current motion puts on a surface the other state's cameras saw
+        keep = cloud.visible(src @ T[:3, :3].T + T[:3, 3], radius)
         for _ in range(iters_per_radius):
-            T_new, r, n_in = _step(src, src_normals, cloud, T, max(rad * scale, floor), translation_only, min_normal_dot)
+            T_new, r, n_in = _step(src, src_normals, cloud, T, radius, translation_only, min_normal_dot, keep,
+                                   degenerate)
             delta = np.abs(T_new - T).max()
             T = T_new
             if delta < 1e-9 * max(scale, 1e-9) + 1e-12:

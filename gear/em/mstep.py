@@ -50,8 +50,10 @@ def icp_warm_start(means: np.ndarray, normals: np.ndarray, labels: np.ndarray, d
             info.append({"part": k, "skipped": "fewer than 10 surfels"})
             continue
         T0 = dq_to_matrix(out[k].double()).numpy()
+        prismatic = joint_types[k] == "prismatic"
         r = icp_refine(means[sel], normals[sel], cloud, T0, scale, radii=s.icp_radii, iters_per_radius=s.icp_iters,
-                       translation_only=joint_types[k] == "prismatic")
+                       translation_only=prismatic,
+                       degenerate=s.icp_degenerate_prismatic if prismatic else s.icp_degenerate)
         out[k] = dq_from_matrix(torch.from_numpy(r.transform)).to(out.dtype)
         info.append({"part": k, "rmse_rel": r.rmse / scale, "inliers": r.inlier_fraction})
     return out, info

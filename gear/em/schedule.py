@@ -42,6 +42,8 @@ class EMInputs:
     """Object size (bounding diagonal) in scene units."""
     cloud_canonical: DepthCloud | None = None
     """The canonical state's fused depth: orients surfel normals outwards for ICP."""
+    init_types: tuple | None = None
+    """Coarse init's guessed type per part (index 0 None): the ICP mode before classification."""
 
 
 @dataclass
@@ -177,7 +179,9 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
         elif kind == "M":
             if s.icp_warm_start and inp.cloud_other is not None:
                 src_p, src_n, src_l = _icp_source(inp, means, normals, labels.numpy(), s)
-                dqs, icp_info = icp_warm_start(src_p, src_n, src_l, dqs.double(), types, inp.cloud_other, inp.scale, s)
+                icp_types = types if angles or inp.init_types is None else inp.init_types
+                dqs, icp_info = icp_warm_start(src_p, src_n, src_l, dqs.double(), icp_types, inp.cloud_other,
+                                               inp.scale, s)
                 dqs = dqs.float()
                 rec["icp"] = icp_info
                 best = _checkpoint(app, logits, dqs, types, inp, s, checkpoints, best, start, "icp")

@@ -65,6 +65,12 @@ class EMSettings:
     """Neighbour radius of that connectivity, in multiples of the median surfel spacing."""
     icp_radii: tuple[float, ...] = (0.08, 0.04, 0.02, 0.01, 0.005, 0.003)
     """ICP correspondence radii, relative to the object's bounding diagonal, coarse to fine."""
+    icp_degenerate: float = 0.0
+    """ICP directions whose information (Hessian eigenvalue) is below this fraction of the strongest keep
+    their current value (full rigid ICP)."""
+    icp_degenerate_prismatic: float = 0.02
+    """The same for translation-only ICP of prismatic parts: a flush drawer front barely constrains
+    sliding in its own plane, so those directions stay at the coarse init's motion."""
     icp_iters: int = 15
     """ICP iterations per radius."""
     cloud_voxel: float = 0.002
