@@ -48,8 +48,6 @@ class EMSettings:
     """Images are rendered at this fraction of the capture resolution (final stage of coarse-to-fine)."""
     coarse_to_fine: tuple[float, ...] = ()
     """Earlier resolution fractions, used for equal shares of the iterations before ``resolution_scale``."""
-    views_per_step: int = 1
-    """Train views (per state) rendered per iteration."""
     icp_warm_start: bool = True
     """Warm-start every M-step by point-to-plane ICP of each part's surfels against the other state's
     back-projected depth (a CPU shortcut; the render-loss M-step still runs after it)."""
