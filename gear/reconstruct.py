@@ -139,7 +139,7 @@ def em_stage(scene, g: list, init, s: EMSettings, degraded: list, say):
 def joints_stage(scene, g: list, init, em, prep, s: EMSettings, degraded: list):
     """Joints of the selected iterate; parts with too few surfels are dropped (recorded)."""
     from gear.em.dualquat import dq_to_matrix
-    from gear.em.joints import extract_joint
+    from gear.em.joints import extract_joint, joint_motion
     from gear.io.result import JointResult, PartResult
 
     labels = em.labels.numpy()
@@ -155,10 +155,15 @@ def joints_stage(scene, g: list, init, em, prep, s: EMSettings, degraded: list):
     remap = np.zeros(em.dqs.shape[0], dtype=np.int64)  # dropped parts fall back to static
     remap[keep] = np.arange(len(keep))
     new_labels = remap[labels]
-    joints, transforms = [], [np.eye(4)]
+    joints, transforms, residuals = [], [np.eye(4)], {}
     for new_k, k in enumerate(keep[1:], start=1):
-        T = dq_to_matrix(em.dqs[k].double()).numpy()
-        est = extract_joint(T, means[new_labels == new_k].mean(0), s.prismatic_threshold_deg, em.joint_types[k])
+        T_raw = dq_to_matrix(em.dqs[k].double()).numpy()
+        est = extract_joint(T_raw, means[new_labels == new_k].mean(0), s.prismatic_threshold_deg, em.joint_types[k])
+        # The result claims a 1-DoF joint: its motion is the joint's own (a revolute joint cannot slide
+        # along its axis, a prismatic one cannot turn). What the raw EM motion had beyond that is evidence.
+        T = joint_motion(est)
+        residuals[f"dynamic_{new_k}"] = {"screw": float(est.screw), "raw_rotation_deg": float(est.rotation_deg),
+                                         "raw_transform": T_raw.tolist()}
         joints.append(JointResult(part=new_k, type=est.type, axis=tuple(map(float, est.axis)),
                                   origin=tuple(map(float, est.origin)), state_values={canon: 0.0, other: float(est.amount)},
                                   transform=tuple(tuple(map(float, r)) for r in T)))
@@ -166,7 +171,8 @@ def joints_stage(scene, g: list, init, em, prep, s: EMSettings, degraded: list):
     parts = [PartResult(index=i, name="static" if i == 0 else f"dynamic_{i}", num_surfels=int((new_labels == i).sum()))
              for i in range(len(keep))]
     evidence = {"coarse_init": init.evidence, "num_parts_estimated": len(keep) - 1,
-                "em": {"rotation_deg": em.rotation_deg, "joint_types": list(em.joint_types), "history": em.history}}
+                "em": {"rotation_deg": em.rotation_deg, "joint_types": list(em.joint_types), "history": em.history},
+                "joint_residuals": residuals}
     prep.final = (new_labels, np.stack(transforms))
     return joints, parts, evidence
 

@@ -39,10 +39,10 @@ class CheckSettings:
 
     rot_tol_deg: float = 0.1
     """Largest link rotation error (degrees) vs the reference motion, and between simulators."""
-    trans_tol: float = 5e-3
-    """Largest link-centre translation error vs the reference motion and between simulators (rel). A
-    reconstructed motion carries a small screw (slide along the hinge) no revolute joint can follow: the
-    fast-preset cabinet_door build shows 0.31 % of the diagonal; 0.5 % stays below what renders can see."""
+    trans_tol: float = 1e-3
+    """Largest link-centre translation error vs the reference motion and between simulators (rel). The
+    reference is the result's joint motion (reconstruction projects each part's motion onto its 1-DoF
+    joint and records the residual screw in the result's evidence), so this measures the export alone."""
     iou_min: float = 0.95
     """Smallest mean silhouette IoU (simulated vs observed foreground) per state."""
     depth_tol: float = 0.01
