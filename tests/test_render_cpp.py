@@ -91,3 +91,22 @@ def test_bench_render_cli_prints_a_row_per_configuration():
     rows = [ln.split() for ln in res.output.splitlines() if ln.startswith("cpp")]
     assert [(r[1], r[2]) for r in rows] == [("200", "32"), ("400", "32")]
     assert all(float(r[5]) > 0 for r in rows)  # fwd+bwd ms
+
+
+def test_cpp_gradients_bitwise_repeatable_with_threads():
+    """Tiles are assigned to threads statically, so float32 gradient sums do not depend on scheduling."""
+    S = _scene(3000, 4, torch.float32)
+    prev = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        grads = []
+        for _ in range(3):
+            P = [t.clone().requires_grad_(True) for t in (S.means, S.quats, S.scales, S.opacities, S.colors)]
+            out = render(Surfels(*P), _cam(96, 80), backend="cpp", near=0.03)
+            (out.rgb.sum() + out.depth.sum() + out.alpha.sum()).backward()
+            grads.append([p.grad.clone() for p in P])
+    finally:
+        torch.set_num_threads(prev)
+    for other in grads[1:]:
+        for a, b in zip(grads[0], other):
+            assert torch.equal(a, b)

@@ -77,12 +77,13 @@ inline bool evaluate(const Splat<T>& s, T x, T y, T lowpass, T r2max, T amin, T 
 
 template <typename F>
 void parallel_tiles(const Params& P, F&& fn) {
+  // Static strided assignment (thread k takes tiles k, k + nt, ...): each thread's gradient buffer then
+  // sums in a fixed order, so results are bitwise repeatable for a given thread count.
   const int T = P.tiles_x * P.tiles_y;
-  std::atomic<int> next(0);
-  auto worker = [&](int tid) {
-    for (int t = next.fetch_add(1); t < T; t = next.fetch_add(1)) fn(t, tid);
-  };
   const int nt = std::max(1, std::min(P.nthreads, T));
+  auto worker = [&](int tid) {
+    for (int t = tid; t < T; t += nt) fn(t, tid);
+  };
   std::vector<std::thread> pool;
   for (int i = 1; i < nt; ++i) pool.emplace_back(worker, i);
   worker(0);
