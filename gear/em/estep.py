@@ -66,7 +66,7 @@ def run_estep(surfels_fn, logits: torch.Tensor, dqs: torch.Tensor, train: tuple[
         loss, info = estep_loss(surfels_fn(), logits, dqs, train, (i0, i1), boost, neighbors, s)
         loss.backward()
         opt.step()
-        hist.append({"loss": float(loss), **info})
+        hist.append({"loss": float(loss.detach()), **info})
         if on_iter is not None:
             on_iter(it)
     logits.requires_grad_(False)

@@ -97,7 +97,7 @@ def run_mstep(surfels_fn, labels: torch.Tensor, dqs: torch.Tensor, joint_types: 
             proj = project_motions(torch.cat([p_r, p_d], dim=1), joint_types)
             p_r.copy_(proj[:, :4])
             p_d.copy_(proj[:, 4:])
-        hist.append({"loss": float(loss)})
+        hist.append({"loss": float(loss.detach())})
         if on_iter is not None:
             on_iter(it)
     return torch.cat([p_r, p_d], dim=1).detach(), hist

@@ -259,6 +259,6 @@ def _run_joint(app, logits, dqs, types, train, iters, boost, neighbors, scale, s
             proj = project_motions(torch.cat([p_r, p_d], dim=1), types)
             p_r.copy_(proj[:, :4])
             p_d.copy_(proj[:, 4:])
-        hist.append({"loss": float(loss), **info})
+        hist.append({"loss": float(loss.detach()), **info})
     logits.requires_grad_(False)
     return torch.cat([p_r, p_d], dim=1).detach(), hist
