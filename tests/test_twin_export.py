@@ -4,13 +4,12 @@ inside the joint limits."""
 from __future__ import annotations
 
 import os
-import sys
-import tempfile
 
 import numpy as np
 import pytest
 
 from twin import procedural
+from sim_checks.pybullet import capture_fds as sim_capture_fds
 from twin.export import ExportSettings, export
 
 FAST = ExportSettings(collision="components")
@@ -28,25 +27,10 @@ def exported(tmp_path_factory):
 
 
 def capture_fds(fn):
-    """Run ``fn`` with the process's fd 1 and 2 redirected to a file (C-level prints included);
-    returns (result, captured text)."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = os.dup(1), os.dup(2)
-    with tempfile.TemporaryFile(mode="w+b") as tmp:
-        os.dup2(tmp.fileno(), 1)
-        os.dup2(tmp.fileno(), 2)
-        try:
-            result = fn()
-        finally:
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os.dup2(saved[0], 1)
-            os.dup2(saved[1], 2)
-            os.close(saved[0])
-            os.close(saved[1])
-        tmp.seek(0)
-        return result, tmp.read().decode(errors="replace")
+    """Run ``fn`` with fd 1 and 2 captured (C-level prints included); returns (result, text)."""
+    with sim_capture_fds() as cap:
+        result = fn()
+    return result, cap.text
 
 
 def expected_joints(obj):

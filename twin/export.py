@@ -23,6 +23,7 @@ from typing import Literal
 
 import numpy as np
 
+from gear.io.result import jsonable
 from twin.model import ArticulatedObject
 
 log = logging.getLogger(__name__)
@@ -194,7 +195,7 @@ def export(obj: ArticulatedObject, out_dir: str, settings: ExportSettings = Expo
     write_scene(layout, paths.scene_xml, os.path.basename(paths.mjcf))
     write_readme(obj, layout, settings, report, paths)
     with open(os.path.join(out_dir, "export_report.json"), "w") as f:
-        json.dump(_jsonable({"settings": asdict(settings), "meta": dict(obj.meta or {}), **report}), f, indent=2)
+        json.dump(jsonable({"settings": asdict(settings), "meta": dict(obj.meta or {}), **report}), f, indent=2)
     if report["degraded"]:
         log.warning("export of %s degraded: %s", layout.name, "; ".join(report["degraded"]))
     return paths
@@ -223,18 +224,6 @@ def validate_settings(s: ExportSettings) -> None:
         p.append(f"max_convex_hull={s.max_convex_hull} must be >= 1 (or -1 for no cap)")
     if p:
         raise ValueError("invalid ExportSettings:\n  - " + "\n  - ".join(p))
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    return x
 
 
 def recenter_transform(obj: ArticulatedObject, recenter: bool) -> np.ndarray:

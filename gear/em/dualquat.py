@@ -9,19 +9,11 @@ from __future__ import annotations
 
 import torch
 
+from gear.render.surfels import quat_multiply
+
 _EPS = 1e-12
 
 
-def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Hamilton product. a, b: [..., 4] -> [..., 4]."""
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ], dim=-1)
 
 
 def quat_conj(q: torch.Tensor) -> torch.Tensor:
@@ -71,7 +63,7 @@ def dq_from_qt(q: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
     """Dual quaternion of rotation q [..., 4] then translation t [..., 3] -> [..., 8]."""
     q = quat_normalize(q)
     tq = torch.cat([torch.zeros_like(t[..., :1]), t], dim=-1)
-    return torch.cat([q, 0.5 * quat_mul(tq, q)], dim=-1)
+    return torch.cat([q, 0.5 * quat_multiply(tq, q)], dim=-1)
 
 
 def dq_normalize(dq: torch.Tensor) -> torch.Tensor:
@@ -87,7 +79,7 @@ def dq_to_qt(dq: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Unit rotation [..., 4] and translation [..., 3] of a dual quaternion [..., 8] (normalized first)."""
     dq = dq_normalize(dq)
     r, d = dq[..., :4], dq[..., 4:]
-    t = 2.0 * quat_mul(d, quat_conj(r))[..., 1:]
+    t = 2.0 * quat_multiply(d, quat_conj(r))[..., 1:]
     return r, t
 
 
@@ -116,7 +108,7 @@ def dq_to_matrix(dq: torch.Tensor) -> torch.Tensor:
 def dq_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """Composition a ∘ b (apply b, then a). [..., 8] x [..., 8] -> [..., 8]."""
     ar, ad, br, bd = a[..., :4], a[..., 4:], b[..., :4], b[..., 4:]
-    return torch.cat([quat_mul(ar, br), quat_mul(ar, bd) + quat_mul(ad, br)], dim=-1)
+    return torch.cat([quat_multiply(ar, br), quat_multiply(ar, bd) + quat_multiply(ad, br)], dim=-1)
 
 
 def dq_blend(weights: torch.Tensor, dqs: torch.Tensor) -> torch.Tensor:

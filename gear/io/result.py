@@ -117,7 +117,7 @@ def save_result(result: ArticulationResult, out_dir: str, meshes: dict[tuple[int
         mesh.export(path)
     path = os.path.join(out_dir, "result.json")
     with open(path, "w") as f:
-        json.dump(_jsonable(result.to_json()), f, indent=2)
+        json.dump(jsonable(result.to_json()), f, indent=2)
     return path
 
 
@@ -145,11 +145,12 @@ def part_mesh_path(result_dir: str, result: ArticulationResult, part: int, state
     return os.path.join(result_dir, rel) if rel else None
 
 
-def _jsonable(x):
+def jsonable(x):
+    """Plain-JSON copy of nested dicts / lists / numpy values (keys become strings)."""
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
         return x.tolist()
     if isinstance(x, (np.floating, np.integer)):
