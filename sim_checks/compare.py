@@ -182,3 +182,19 @@ def side_by_side(obs_rgb: np.ndarray, obs_alpha: np.ndarray, sim_rgb: np.ndarray
     img = np.concatenate([on_white(obs_rgb, obs_alpha), sep, on_white(sim_rgb, sim_alpha), sep,
                           err.astype(np.float32)], axis=1)
     return img.round().clip(0, 255).astype(np.uint8)
+
+
+@dataclass(frozen=True)
+class Run:
+    """What a physics sanity run saw in either simulator, per joint (by name)."""
+
+    finite: bool
+    """No NaN / inf in qpos or qvel at any step."""
+    max_speed: dict[str, float]
+    """Largest |joint velocity| (rad/s or scene units/s)."""
+    q_min: dict[str, float]
+    """Smallest joint displacement reached."""
+    q_max: dict[str, float]
+    """Largest joint displacement reached."""
+    warnings: tuple[str, ...]
+    """Simulator warnings raised during the run."""

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_checks.compare import RefJoint, pose
+from sim_checks.compare import RefJoint, Run, pose
 from sim_checks.pybullet import capture_fds
 
 log = logging.getLogger(__name__)
@@ -209,22 +209,6 @@ def drive(model, q_from: dict[str, float], q_to: dict[str, float], links, *, ome
     if n:
         notes.append(f"{n} contacts at the end of the drive, deepest {pair} ({depth:.3g} scene units)")
     return link_poses(model, data, links), notes
-
-
-@dataclass(frozen=True)
-class Run:
-    """What a physics sanity run saw, per joint (by name)."""
-
-    finite: bool
-    """No NaN / inf in qpos or qvel at any step."""
-    max_speed: dict[str, float]
-    """Largest |joint velocity| (rad/s or scene units/s)."""
-    q_min: dict[str, float]
-    """Smallest joint displacement reached."""
-    q_max: dict[str, float]
-    """Largest joint displacement reached."""
-    warnings: tuple[str, ...]
-    """Simulator warnings raised during the run."""
 
 
 def simulate(model, q_start: dict[str, float], seconds: float, targets=None, *, omega: float = 0.0,

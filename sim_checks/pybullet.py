@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_checks.compare import pose
+from sim_checks.compare import Run, pose
 
 GRAVITY = 9.81
 """Gravity magnitude, scene units / s^2 (scene units are metres for metric captures)."""
@@ -176,17 +176,6 @@ def drive(s: Session, q_from: dict[str, float], q_to: dict[str, float], *, ramp_
         track(s, {n: q_from.get(n, 0.0) + a * (q_to.get(n, 0.0) - q_from.get(n, 0.0)) for n in s.joints}, forces)
         p.stepSimulation(physicsClientId=s.client)
     return link_poses(s)
-
-
-@dataclass(frozen=True)
-class Run:
-    """What a physics sanity run saw (same fields as sim_checks.mujoco.Run)."""
-
-    finite: bool
-    max_speed: dict[str, float]
-    q_min: dict[str, float]
-    q_max: dict[str, float]
-    warnings: tuple[str, ...]
 
 
 def simulate(s: Session, q_start: dict[str, float], seconds: float, targets=None, force_scale: float = 1.0) -> Run:
