@@ -9,54 +9,16 @@ from __future__ import annotations
 
 import torch
 
-from gear.render.surfels import quat_multiply
+from gear.render.surfels import quat_multiply, quat_normalize
+from gear.render.surfels import quat_to_rotmat as quat_to_matrix  # [..., 4] -> [..., 3, 3]
+from gear.render.surfels import rotmat_to_quat as matrix_to_quat  # [..., 3, 3] -> [..., 4], w >= 0
 
 _EPS = 1e-12
-
-
 
 
 def quat_conj(q: torch.Tensor) -> torch.Tensor:
     """Conjugate (inverse of a unit quaternion). [..., 4] -> [..., 4]."""
     return q * q.new_tensor([1.0, -1.0, -1.0, -1.0])
-
-
-def quat_normalize(q: torch.Tensor) -> torch.Tensor:
-    """Unit quaternion. [..., 4] -> [..., 4]."""
-    return q / q.norm(dim=-1, keepdim=True).clamp_min(_EPS)
-
-
-def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
-    """Rotation matrix of a (not necessarily unit) quaternion. [..., 4] -> [..., 3, 3]."""
-    w, x, y, z = quat_normalize(q).unbind(-1)
-    return torch.stack([
-        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-    ], dim=-1).reshape(q.shape[:-1] + (3, 3))
-
-
-def matrix_to_quat(R: torch.Tensor) -> torch.Tensor:
-    """Unit quaternion (w >= 0) of a rotation matrix; numerically stable for every angle, 180° included.
-    [..., 3, 3] -> [..., 4]."""
-    m = R
-    tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
-    # four candidate solutions, each well conditioned when its leading component is large
-    cands = torch.stack([
-        torch.stack([1 + tr, m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1),
-        torch.stack([m[..., 2, 1] - m[..., 1, 2], 1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2],
-                     m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0]], -1),
-        torch.stack([m[..., 0, 2] - m[..., 2, 0], m[..., 0, 1] + m[..., 1, 0],
-                     1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2], m[..., 1, 2] + m[..., 2, 1]], -1),
-        torch.stack([m[..., 1, 0] - m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1],
-                     1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]], -1),
-    ], dim=-2)  # [..., 4 candidates, 4]
-    lead = torch.stack([1 + tr, 1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2],
-                        1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2], 1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]], -1)
-    idx = lead.argmax(dim=-1)  # [...]
-    q = torch.gather(cands, -2, idx[..., None, None].expand(idx.shape + (1, 4))).squeeze(-2)
-    q = quat_normalize(q)
-    return torch.where(q[..., :1] < 0, -q, q)
 
 
 def dq_from_qt(q: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
