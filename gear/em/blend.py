@@ -6,6 +6,10 @@ import torch
 
 from gear.em.data import ViewSet
 from gear.em.dualquat import dq_blend, dq_normalize, dq_to_qt
+from gear.recon.losses import LossSettings
+
+SEED_LOSS = LossSettings(w_l1=0.8, w_dssim=0.2, w_depth=1.0, w_alpha=0.0, depth_scale=1.0, depth_min_alpha=0.5)
+"""The seed's L_render exactly (no foreground term, unit depth scale), as the E- and M-steps use it."""
 
 
 def blended_motion(weights: torch.Tensor, dqs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -34,10 +38,11 @@ def render_view(surfels, vs: ViewSet, i: int, features: torch.Tensor | None = No
 
 
 def view_loss(out, vs: ViewSet, i: int) -> torch.Tensor:
-    """The seed's L_render of one rendered view against view ``i`` of ``vs`` (gear.em.losses)."""
-    from gear.em.losses import render_loss
+    """The seed's L_render (0.8·L1 + 0.2·D-SSIM + 1.0·depth log term, no alpha term) of one rendered
+    view against view ``i`` of ``vs`` — the per-state fit's loss (gear.recon.losses) with the seed's weights."""
+    from gear.recon.losses import render_loss
 
-    return render_loss(out, vs.rgb[i], vs.depth[i], vs.alpha[i])
+    return render_loss(out, vs.rgb[i], vs.depth[i], vs.alpha[i], SEED_LOSS)
 
 
 def knn_loss(probs: torch.Tensor, neighbors: torch.Tensor) -> torch.Tensor:
