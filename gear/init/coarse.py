@@ -71,9 +71,14 @@ class InitSettings:
     """A moved voxel is supported within this many voxels of an other-state point."""
     normal_cos: float = 0.5
     """|n·n'| needed for support (unoriented normals)."""
-    color_tol: float | None = 0.2
-    """Max RGB distance for support when both states have colours (None: ignore colour); parts have
-    distinct colours, so this keeps identical drawers from being matched to each other's slots."""
+    color_tol: float | None = None
+    """Max RGB distance for support when both states have colours (None: not tested). Off by default:
+    rendered / captured colours carry shading, so a face that turns towards or away from the light
+    (a flipped lid, a folded-down oven door) changes its RGB far beyond any useful tolerance."""
+    color_angle_deg: float | None = 6.0
+    """Max angle between the RGB vectors for support (None: not tested). Shading scales a colour, so
+    its direction survives a change of orientation; parts have distinct hues, so this keeps identical
+    drawers from being matched to each other's slots."""
     free_margin: float = 1.5
     """Free space: a voxel centre must lie this many voxels in front of the measured depth."""
     free_erosion: int = 1

@@ -74,8 +74,14 @@ def evaluate(T, pts, normals, colors, other: OtherState, grid, settings) -> tupl
     if normals is not None and other.normals is not None:
         n = normals @ T[:3, :3].T
         sup &= np.abs(np.sum(n * other.normals[j], axis=1)) >= settings.normal_cos
-    if colors is not None and other.colors is not None and settings.color_tol is not None:
-        sup &= np.linalg.norm(colors - other.colors[j], axis=1) <= settings.color_tol
+    if colors is not None and other.colors is not None:
+        oc = other.colors[j]
+        if settings.color_tol is not None:
+            sup &= np.linalg.norm(colors - oc, axis=1) <= settings.color_tol
+        if settings.color_angle_deg is not None:  # direction of the RGB vector: shading-invariant
+            dot = np.sum(colors * oc, axis=1)
+            nn = np.linalg.norm(colors, axis=1) * np.linalg.norm(oc, axis=1)
+            sup &= dot >= np.cos(np.radians(settings.color_angle_deg)) * np.maximum(nn, 1e-12)
     free = grid.lookup(other.free, y, outside=True).astype(bool)
     cost = np.where(sup, settings.cost_supported, np.where(free, settings.cost_violating, settings.cost_neutral))
     covers = np.where(sup, other.dyn_voxel[j], -1)
