@@ -15,6 +15,7 @@ from gear.em.data import ViewSet
 from gear.em.dualquat import dq_from_matrix, dq_to_matrix
 from gear.em.estep import connected_cleanup, estep_loss, geometric_relabel, logits_from_labels, run_estep
 from gear.em.icp import DepthCloud, orient_normals
+from gear.em.merge import merge_duplicates
 from gear.em.mstep import classify_parts, icp_warm_start, project_motions, run_mstep, surfel_normals
 from gear.em.settings import EMSettings
 
@@ -150,6 +151,7 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
     if inp.cloud_canonical is not None:
         normals = orient_normals(means, normals, inp.cloud_canonical)
     types: tuple = (None,) * k1
+    init_types = inp.init_types
     angles: list = []
     out = EMOutput(logits.clone(), dqs.clone(), types, angles)
     best = (float("inf"), None)
@@ -179,13 +181,27 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
         elif kind == "M":
             if s.icp_warm_start and inp.cloud_other is not None:
                 src_p, src_n, src_l = _icp_source(inp, means, normals, labels.numpy(), s)
-                icp_types = types if angles or inp.init_types is None else inp.init_types
+                icp_types = types if angles or init_types is None else init_types
                 dqs, icp_info = icp_warm_start(src_p, src_n, src_l, dqs.double(), icp_types, inp.cloud_other,
                                                inp.scale, s)
                 dqs = dqs.float()
                 rec["icp"] = icp_info
                 best = _checkpoint(app, logits, dqs, types, inp, s, checkpoints, best, start, "icp")
             dqs, hist = run_mstep(app.surfels, labels, dqs, types, train, length, inp.scale, s, gen, app.params())
+            if s.merge_tol > 0 and dqs.shape[0] > 2:
+                logits, dqs, types, angles, merges = merge_duplicates(
+                    means, logits, dqs, types, angles, inp.scale, s.merge_tol, spacing * s.connect_radius)
+                if merges:
+                    k1 = dqs.shape[0]
+                    rec["merged"] = merges
+                    for m in merges if init_types is not None else ():  # ICP mode before classification
+                        init_types = tuple(t for k, t in enumerate(init_types) if k != m["removed"])
+                    # fewer parts explain the views as well: earlier iterates with the duplicates are not
+                    # candidates any more (Occam), selection restarts from here
+                    best = (float("inf"), None)
+                    for c in checkpoints:
+                        c["superseded_by_merge"] = True
+                    log.info("EM merged parts that move alike: %s", merges)
         else:
             dqs, hist = _run_joint(app, logits, dqs, types, train, length, boost, neighbors, inp.scale, s, gen)
         for it in range(start, start + length):
@@ -205,8 +221,26 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
         types, angles = classify_parts(chosen["dqs"], s.prismatic_threshold_deg)
         chosen["types"] = types
     sel = {"criterion": "held-out render loss (test views)", "checkpoints": checkpoints, "chosen": chosen["index"]}
-    return EMOutput(chosen["logits"], project_motions(chosen["dqs"], chosen["types"]), chosen["types"],
-                    angles, sel, history)
+    dqs = project_motions(chosen["dqs"], chosen["types"])
+    if s.axis_snap_deg > 0 and inp.cloud_other is not None and inp.cloud_canonical is not None:
+        dqs, sel["axis_snap"] = _snap_axes(app, chosen["logits"], dqs, chosen["types"], inp, means, normals, s)
+    return EMOutput(chosen["logits"], dqs, chosen["types"], angles, sel, history)
+
+
+def _snap_axes(app, logits, dqs, types, inp: EMInputs, means, normals, s: EMSettings):
+    """gear.em.snap on the selected iterate: axes aligned with the static frame where the data agree."""
+    from gear.em.snap import snap_joints
+
+    labels = logits.argmax(1)
+    src_p, src_n, src_l = _icp_source(inp, means, normals, labels.numpy(), s)
+
+    def heldout(T: np.ndarray) -> float:
+        q = dq_from_matrix(torch.from_numpy(T)).to(dqs.dtype)
+        return heldout_loss(app.surfels(), labels, q, inp.test, include_state0=s.train_surfels)
+
+    T, rec = snap_joints(src_p, src_n, src_l, dq_to_matrix(dqs.double()).numpy(), types, inp.cloud_other,
+                         inp.scale, s, heldout)
+    return project_motions(dq_from_matrix(torch.from_numpy(T)).to(dqs.dtype), types), rec
 
 
 def _icp_source(inp: EMInputs, means, normals, labels, s: EMSettings):

@@ -87,6 +87,22 @@ class EMSettings:
     """Also evaluate the held-out loss (a selection checkpoint) after every E-step, not only M-steps."""
     test_views: int = 0
     """Held-out views per state used for model selection (0 = all)."""
+    axis_snap_deg: float = 2.0
+    """After selection, a joint axis within this angle of the static body's frame (its plane normals and
+    edges) is re-fitted with the axis fixed to that direction and kept if the data agree (0 = off; see
+    gear.em.snap)."""
+    axis_snap_rmse_tol: float = 0.25
+    """... the aligned joint's point-to-plane RMS may be worse by this fraction (a free fit also fits the
+    noise: on washer the true, aligned axis has a 5% higher RMS; an axis 0.5° off the frame raises it
+    several-fold) ..."""
+    axis_snap_inlier_tol: float = 0.05
+    """... its inlier share may be lower by this fraction ..."""
+    axis_snap_loss_tol: float = 0.002
+    """... and its held-out render loss by this fraction."""
+    merge_tol: float = 0.01
+    """After every M-step, two movable parts whose motions differ by less than this (RMS over their
+    surfels, relative to the bounding diagonal) and whose surfels touch are merged into one: two states
+    cannot tell them apart (0 = never merge)."""
     min_part_surfels: int = 30
     """A movable part left with fewer canonical surfels is dropped (recorded as a degradation)."""
     sam_checkpoint: str = ""

@@ -1,0 +1,64 @@
+"""gear.em.merge: adjacent parts with the same motion become one; different or separate parts stay."""
+import numpy as np
+import torch
+
+from gear.em.dualquat import dq_from_matrix
+from gear.em.merge import duplicate_pairs, merge_duplicates, motion_gap
+
+
+def _rot_z(deg: float, pivot=(0.0, 0.0, 0.0)) -> np.ndarray:
+    a = np.radians(deg)
+    T = np.eye(4)
+    T[:3, :3] = [[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]
+    p = np.asarray(pivot)
+    T[:3, 3] = p - T[:3, :3] @ p
+    return T
+
+
+def _scene(scale: float):
+    """Static slab plus two lid halves side by side (touching) and a far third piece, in metres x scale."""
+    rng = np.random.default_rng(0)
+    static = rng.uniform([-1, -1, -0.1], [1, 1, 0.0], (400, 3))
+    a = rng.uniform([-1, 0, 0], [0, 1, 0.05], (300, 3))
+    b = rng.uniform([0, 0, 0], [1, 1, 0.05], (300, 3))
+    c = rng.uniform([3, 3, 0], [4, 4, 0.05], (300, 3))
+    means = scale * np.concatenate([static, a, b, c])
+    labels = np.repeat([0, 1, 2, 3], [400, 300, 300, 300])
+    return means, labels
+
+
+def _logits(labels, k1):
+    return torch.nn.functional.one_hot(torch.from_numpy(labels), k1).float() * 4.0
+
+
+def test_motion_gap_is_rms_displacement():
+    pts = np.array([[1.0, 0, 0], [0, 1.0, 0]])
+    T = np.eye(4)
+    T[:3, 3] = [0.3, 0, 0]
+    assert abs(motion_gap(pts, T, np.eye(4)) - 0.3) < 1e-12
+
+
+def test_same_motion_adjacent_parts_merge_at_any_scale():
+    for scale in (0.3, 1.0, 4.0):
+        means, labels = _scene(scale)
+        T = np.stack([np.eye(4), _rot_z(40.0), _rot_z(40.2), _rot_z(40.0)])
+        T[:, :3, 3] *= 1.0  # pivot at the origin: translation-free at every scale
+        dqs = dq_from_matrix(torch.from_numpy(T)).float()
+        diag = float(np.linalg.norm(means.max(0) - means.min(0)))
+        pairs = duplicate_pairs(means, labels, T, diag, 0.01, 0.2 * scale)
+        assert [(p["a"], p["b"]) for p in pairs] == [(1, 2)]  # 3 moves alike but is far away
+        logits, dqs2, types, angles, merges = merge_duplicates(means, _logits(labels, 4), dqs, (None,) * 4, [],
+                                                               diag, 0.01, 0.2 * scale)
+        assert len(merges) == 1 and dqs2.shape == (3, 8) and logits.shape == (len(means), 3)
+        new = logits.argmax(1).numpy()
+        assert set(new[labels == 1]) == set(new[labels == 2]) and len(set(new[labels == 3])) == 1
+        assert new[labels == 3][0] != new[labels == 1][0] and (new[labels == 0] == 0).all()
+
+
+def test_different_motions_stay_apart():
+    means, labels = _scene(1.0)
+    T = np.stack([np.eye(4), _rot_z(40.0), _rot_z(50.0), _rot_z(40.0)])
+    dqs = dq_from_matrix(torch.from_numpy(T)).float()
+    logits, dqs2, types, angles, merges = merge_duplicates(means, _logits(labels, 4), dqs, (None, "r", "r", "r"),
+                                                           [0.0, 40.0, 50.0, 40.0], 5.0, 0.01, 0.2)
+    assert merges == [] and dqs2.shape == (4, 8) and types == (None, "r", "r", "r")
