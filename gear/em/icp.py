@@ -107,10 +107,11 @@ class ICPResult:
     """Share of source points with an accepted correspondence at the final radius."""
 
 
-def _step(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, radius: float,
-          translation_only: bool, min_normal_dot: float, keep: np.ndarray, degenerate: float = 0.0):
-    """One Gauss-Newton point-to-plane update over source points ``keep`` [N] bool; returns
-    (T_new, residuals, inlier count)."""
+def correspondences(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, radius: float,
+                    min_normal_dot: float, keep: np.ndarray):
+    """Point-to-plane correspondences of src [N, 3] (normals [N, 3]) moved by T [4, 4]: nearest cloud
+    point within ``radius`` with agreeing normals, among ``keep`` [N] bool. Returns (moved points [M, 3],
+    target normals [M, 3], signed residuals [M], Huber weights [M], mask [N]) or None under 6 pairs."""
     p = src @ T[:3, :3].T + T[:3, 3]  # [N, 3]
     n_src = src_n @ T[:3, :3].T
     dist, idx = cloud.tree.query(p, distance_upper_bound=radius)
@@ -120,11 +121,22 @@ def _step(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, 
     # source normals are oriented outwards (see ``orient_normals``): front never matches back
     ok &= (n_src * nq).sum(-1) > min_normal_dot
     if ok.sum() < 6:
-        return T, np.zeros(0), 0
+        return None
     p, q, nq = p[ok], q[ok], nq[ok]
     r = ((p - q) * nq).sum(-1)  # [M]
     sigma = max(np.median(np.abs(r)) * 1.4826, 1e-9)
     w = 1.0 / np.maximum(1.0, np.abs(r) / (2.0 * sigma))  # Huber weights
+    return p, nq, r, w, ok
+
+
+def _step(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, radius: float,
+          translation_only: bool, min_normal_dot: float, keep: np.ndarray, degenerate: float = 0.0):
+    """One Gauss-Newton point-to-plane update over source points ``keep`` [N] bool; returns
+    (T_new, residuals, inlier count)."""
+    c = correspondences(src, src_n, cloud, T, radius, min_normal_dot, keep)
+    if c is None:
+        return T, np.zeros(0), 0
+    p, nq, r, w, ok = c
     J = nq if translation_only else np.concatenate([np.cross(p, nq), nq], axis=1)  # [M, 3|6]
     H = (J * w[:, None]).T @ J
     g = (J * w[:, None]).T @ r

@@ -1,0 +1,174 @@
+"""Joint axes aligned with the static body's frame, kept only where the data agree (model selection).
+
+Geometry alone leaves some motion directions weak: a flush drawer front slides freely in its own
+plane, a round door turns freely about its own normal. ICP and the render loss let such directions
+drift by tenths of a degree. Articulated furniture and appliances are built on the planes of their
+body, so a hinge or a slide is nearly always parallel to a face normal or an edge of the static body.
+
+Each estimated joint axis within ``axis_snap_deg`` of such a direction is fitted again with the axis
+fixed to it (revolute: angle and pivot free; prismatic: distance free), by the same trimmed
+point-to-plane ICP against the other state's depth. The aligned joint replaces the free one only if
+it fits that depth as well (RMS) and the held-out views as well (render loss). A joint that is really
+oblique keeps its own axis. Every decision is recorded.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+import numpy as np
+
+from gear.em.icp import DepthCloud, correspondences
+from gear.em.joints import JointEstimate, joint_motion
+
+log = logging.getLogger(__name__)
+
+
+def static_frame(points: np.ndarray, spacing: float, max_planes: int = 8, min_frac: float = 0.03,
+                 seed: int = 0) -> tuple[np.ndarray, list[dict]]:
+    """Directions of the static body's frame from its observed points [N, 3].
+
+    Planes are peeled off by RANSAC (inlier distance 2x the point ``spacing``), each with at least
+    ``min_frac`` of the points, and their normals refitted by PCA of the inliers. Returns (directions
+    [M, 3]: plane normals, then the edge directions (cross products) of nearly perpendicular pairs,
+    without repeats; plane records)."""
+    import open3d as o3d
+
+    if len(points) < 100:
+        return np.zeros((0, 3)), []
+    o3d.utility.random.seed(seed)
+    rest = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points, dtype=np.float64)))
+    normals, records = [], []
+    for _ in range(max_planes):
+        if len(rest.points) < min_frac * len(points):
+            break
+        _, inl = rest.segment_plane(2.0 * max(spacing, 1e-12), 3, 300)
+        if len(inl) < min_frac * len(points):
+            break
+        P = np.asarray(rest.points)[inl]  # [n, 3]
+        _, V = np.linalg.eigh(np.cov((P - P.mean(0)).T))
+        normals.append(V[:, 0])
+        records.append({"normal": np.round(V[:, 0], 6).tolist(), "points": len(inl)})
+        rest = rest.select_by_index(inl, invert=True)
+    dirs = list(normals)
+    for i in range(len(normals)):
+        for j in range(i + 1, len(normals)):
+            c = np.cross(normals[i], normals[j])
+            if np.linalg.norm(c) > np.sin(np.radians(60.0)):
+                dirs.append(c / np.linalg.norm(c))
+    out: list[np.ndarray] = []
+    for d in dirs:  # drop repeats (within 0.5°), keeping the earlier (better supported) one
+        if all(abs(float(d @ e)) < np.cos(np.radians(0.5)) for e in out):
+            out.append(d)
+    return np.array(out).reshape(-1, 3), records
+
+
+def nearest_direction(axis: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """The frame direction closest to ``axis`` [3] (signed like it) and the angle between them (°)."""
+    if len(dirs) == 0:
+        return None, float("inf")
+    cos = dirs @ axis
+    k = int(np.argmax(np.abs(cos)))
+    ang = float(np.degrees(np.arccos(np.clip(abs(cos[k]), -1.0, 1.0))))
+    return dirs[k] * np.sign(cos[k]), ang
+
+
+def _on_axis(est: JointEstimate, d: np.ndarray, x: np.ndarray, basis: np.ndarray) -> JointEstimate:
+    """The joint with axis ``d`` and parameters x: revolute (angle, pivot offsets along basis[0], basis[1]),
+    prismatic (distance,)."""
+    if est.type == "prismatic":
+        return dataclasses.replace(est, axis=d, amount=float(x[0]))
+    return dataclasses.replace(est, axis=d, amount=float(x[0]), origin=est.origin + x[1] * basis[0] + x[2] * basis[1])
+
+
+def fit_residual(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, radius: float) -> tuple[float, float]:
+    """(point-to-plane RMS, inlier fraction) of src [N, 3] moved by T against ``cloud`` within ``radius``,
+    over the points the motion puts on surfaces the cloud's cameras saw."""
+    keep = cloud.visible(src @ T[:3, :3].T + T[:3, 3], radius)
+    c = correspondences(src, src_n, cloud, T, radius, 0.5, keep)
+    if c is None:
+        return float("inf"), 0.0
+    return float(np.sqrt(np.mean(c[2] ** 2))), float(c[4].sum()) / max(len(src), 1)
+
+
+def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: JointEstimate, d: np.ndarray,
+                scale: float, radii: tuple[float, ...], iters: int = 15) -> JointEstimate:
+    """Gauss-Newton point-to-plane ICP of the joint's free parameters with its axis fixed to ``d`` [3].
+    Radii are relative to ``scale``, never below 3x the cloud's spacing (as in ``icp_refine``)."""
+    d = d / np.linalg.norm(d)
+    u = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    basis = np.stack([u, np.cross(d, u)])  # [2, 3] perpendicular to the axis
+    x = np.array([est.amount] if est.type == "prismatic" else [est.amount, 0.0, 0.0])
+    steps = np.array([1e-6 * scale] if est.type == "prismatic" else [1e-6, 1e-6 * scale, 1e-6 * scale])
+    for rad in radii:
+        radius = max(rad * scale, 3.0 * cloud.spacing)
+        T = joint_motion(_on_axis(est, d, x, basis))
+        keep = cloud.visible(src @ T[:3, :3].T + T[:3, 3], radius)
+        for _ in range(iters):
+            T = joint_motion(_on_axis(est, d, x, basis))
+            c = correspondences(src, src_n, cloud, T, radius, 0.5, keep)
+            if c is None:
+                break
+            p, nq, r, w, ok = c
+            J = np.empty((len(r), len(x)))  # [M, P] numeric Jacobian of the residuals
+            for j in range(len(x)):
+                xj = x.copy()
+                xj[j] += steps[j]
+                Tj = joint_motion(_on_axis(est, d, xj, basis))
+                J[:, j] = ((src[ok] @ Tj[:3, :3].T + Tj[:3, 3] - p) * nq).sum(-1) / steps[j]
+            H = (J * w[:, None]).T @ J
+            dx = -np.linalg.lstsq(H, (J * w[:, None]).T @ r, rcond=None)[0]
+            x = x + dx
+            if np.all(np.abs(dx) < 1e-9 * np.maximum(1.0, np.abs(x))):
+                break
+    return _on_axis(est, d, x, basis)
+
+
+def snap_joints(src: np.ndarray, src_n: np.ndarray, src_l: np.ndarray, transforms: np.ndarray, types: tuple,
+                cloud: DepthCloud, scale: float, s, heldout) -> tuple[np.ndarray, dict]:
+    """Align each movable part's joint axis with the static frame where the data agree.
+
+    src / src_n / src_l: the canonical state's depth points [N, 3], normals [N, 3] and part labels [N]
+    (label 0 = static gives the frame); transforms [K+1, 4, 4] the chosen motions (canonical -> other);
+    types the joint type per part; ``heldout`` maps [K+1, 4, 4] motions to the held-out render loss.
+    ``s`` is the EMSettings (axis_snap_*, icp_radii, icp_iters, prismatic_threshold_deg).
+    Returns (transforms, record)."""
+    from gear.em.joints import extract_joint
+
+    dirs, planes = static_frame(src[src_l == 0], cloud.spacing)
+    rec: dict = {"frame_planes": planes, "frame_directions": len(dirs), "parts": []}
+    out = np.array(transforms, dtype=np.float64)
+    loss = heldout(out)
+    rec["heldout_loss_before"] = loss
+    radius = max(min(s.icp_radii) * scale, 3.0 * cloud.spacing)
+    for k in range(1, len(out)):
+        sel = src_l == k
+        if types[k] is None or sel.sum() < 10:
+            continue
+        est = extract_joint(out[k], src[sel].mean(0), s.prismatic_threshold_deg, types[k])
+        d, ang = nearest_direction(est.axis, dirs)
+        entry = {"part": k, "type": est.type, "angle_to_frame_deg": round(ang, 4), "accepted": False}
+        rec["parts"].append(entry)
+        if d is None or ang > s.axis_snap_deg or ang < 1e-6:
+            entry["reason"] = "no frame direction within the snap angle" if ang > 1e-6 else "already aligned"
+            continue
+        snapped = fit_on_axis(src[sel], src_n[sel], cloud, est, d, scale, s.icp_radii, s.icp_iters)
+        T_snap = joint_motion(snapped)
+        rmse_free, inl_free = fit_residual(src[sel], src_n[sel], cloud, out[k], radius)
+        rmse_snap, inl_snap = fit_residual(src[sel], src_n[sel], cloud, T_snap, radius)
+        trial = out.copy()
+        trial[k] = T_snap
+        loss_snap = heldout(trial)
+        entry.update(rmse_rel_free=rmse_free / scale, rmse_rel_aligned=rmse_snap / scale, inliers_free=inl_free,
+                     inliers_aligned=inl_snap, heldout_free=loss, heldout_aligned=loss_snap)
+        ok = (rmse_snap <= rmse_free * (1.0 + s.axis_snap_rmse_tol) and inl_snap >= inl_free * (1.0 - s.axis_snap_inlier_tol)
+              and loss_snap <= loss * (1.0 + s.axis_snap_loss_tol))
+        if ok:
+            out, loss = trial, loss_snap
+            entry["accepted"] = True
+        else:
+            entry["reason"] = "the aligned joint fits the depth or the held-out views worse"
+        log.info("axis snap part %d: %s", k, entry)
+    rec["heldout_loss_after"] = loss
+    return out, rec

@@ -1,0 +1,115 @@
+"""gear.em.snap: a joint axis near the static frame is aligned with it when the depth agrees, an
+oblique joint keeps its own axis, and the frame is read off the static body's planes."""
+from types import SimpleNamespace
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from gear.em.icp import DepthCloud
+from gear.em.snap import fit_on_axis, nearest_direction, snap_joints, static_frame
+from gear.em.joints import extract_joint
+from gear.init.planes import rotation_about_line
+
+SETTINGS = SimpleNamespace(axis_snap_deg=2.0, axis_snap_rmse_tol=0.25, axis_snap_inlier_tol=0.05,
+                           axis_snap_loss_tol=0.002, icp_radii=(0.02, 0.01, 0.005), icp_iters=15,
+                           prismatic_threshold_deg=10.0)
+
+
+def _box(lo, hi, step, rng):
+    """Points [N, 3] and outward normals [N, 3] on the surface of an axis-aligned box."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    P, N = [], []
+    for ax in range(3):
+        for side, val in ((-1, lo[ax]), (1, hi[ax])):
+            o = [a for a in range(3) if a != ax]
+            g = np.stack(np.meshgrid(*[np.arange(lo[a], hi[a], step) for a in o], indexing="ij"), -1).reshape(-1, 2)
+            p = np.zeros((len(g), 3))
+            p[:, o], p[:, ax] = g, val
+            n = np.zeros_like(p)
+            n[:, ax] = side
+            P.append(p)
+            N.append(n)
+    P = np.concatenate(P) + rng.normal(0, 0.1 * step, (sum(len(p) for p in P), 3))
+    return P, np.concatenate(N)
+
+
+def _scene(scale, axis_tilt_deg=0.0):
+    """Cabinet body + a thick door hinged at the front-left edge, opened 60° (canonical) and closed
+    (other state, the cloud). The true hinge is vertical, tilted by ``axis_tilt_deg`` about x."""
+    rng = np.random.default_rng(0)
+    step = 0.01 * scale
+    body, body_n = _box([0, 0, 0], [scale, 0.6 * scale, 0.8 * scale], step, rng)
+    door, door_n = _box([0, -0.04 * scale, 0], [0.98 * scale, -0.005 * scale, 0.8 * scale], step, rng)
+    t = np.radians(axis_tilt_deg)
+    axis = np.array([0.0, -np.sin(t), np.cos(t)])
+    pivot = np.array([0.0, -0.005 * scale, 0.0])
+    T_open = rotation_about_line(axis, pivot, np.radians(-60.0))  # closed -> open
+    T_true = np.linalg.inv(T_open)  # canonical (open) -> other (closed)
+    door_open = door @ T_open[:3, :3].T + T_open[:3, 3]
+    door_open_n = door_n @ T_open[:3, :3].T
+    pts = np.concatenate([body, door])
+    cloud = DepthCloud(pts, np.concatenate([body_n, door_n]), cKDTree(pts), step, None)
+    src = np.concatenate([body, door_open])
+    src_n = np.concatenate([body_n, door_open_n])
+    labels = np.repeat([0, 1], [len(body), len(door)])
+    return src, src_n, labels, cloud, T_true, axis
+
+
+def _tilt(T, deg, center):
+    """T followed by a small rotation about x through ``center`` (an estimate that drifted)."""
+    return rotation_about_line(np.array([1.0, 0, 0]), center, np.radians(deg)) @ T
+
+
+def test_static_frame_reads_the_box_planes():
+    src, _, labels, cloud, _, _ = _scene(1.0)
+    dirs, planes = static_frame(src[labels == 0], cloud.spacing)
+    assert len(planes) >= 3
+    for e in np.eye(3):
+        d, ang = nearest_direction(e, dirs)
+        assert ang < 0.2, (e, dirs)
+
+
+def test_drifted_axis_is_aligned_at_any_scale():
+    for scale in (0.4, 2.5):
+        src, src_n, labels, cloud, T_true, axis = _scene(scale)
+        center = src[labels == 1].mean(0)
+        T_free = _tilt(T_true, 0.4, center)
+        T, rec = snap_joints(src, src_n, labels, np.stack([np.eye(4), T_free]), (None, "revolute"), cloud,
+                             1.5 * scale, SETTINGS, lambda Ts: 1.0)
+        est = extract_joint(T[1], center, 10.0, "revolute")
+        assert rec["parts"][0]["accepted"], rec
+        assert np.degrees(np.arccos(min(1.0, abs(est.axis @ axis)))) < 0.02
+        assert abs(np.degrees(est.amount) - 60.0) < 0.05
+
+
+def test_oblique_joint_keeps_its_axis():
+    src, src_n, labels, cloud, T_true, axis = _scene(1.0, axis_tilt_deg=1.5)
+    T, rec = snap_joints(src, src_n, labels, np.stack([np.eye(4), T_true]), (None, "revolute"), cloud, 1.5,
+                         SETTINGS, lambda Ts: 1.0)
+    assert not rec["parts"][0]["accepted"], rec
+    assert np.allclose(T[1], T_true)
+
+
+def test_heldout_loss_vetoes_the_alignment():
+    src, src_n, labels, cloud, T_true, _ = _scene(1.0)
+    T_free = _tilt(T_true, 0.4, src[labels == 1].mean(0))
+    calls = iter([1.0, 1.1])  # before, aligned: the views say no
+    T, rec = snap_joints(src, src_n, labels, np.stack([np.eye(4), T_free]), (None, "revolute"), cloud, 1.5,
+                         SETTINGS, lambda Ts: next(calls))
+    assert not rec["parts"][0]["accepted"] and np.allclose(T[1], T_free)
+
+
+def test_fit_on_axis_prismatic_distance():
+    src, src_n, labels, cloud, _, _ = _scene(1.0)
+    T = np.eye(4)
+    T[:3, 3] = [0.0, 0.0, 0.0]
+    shift = np.array([0.0, -0.2, 0.0])  # the other state: the body pulled out along -y (as a "drawer")
+    moved = src[labels == 0] + shift
+    c2 = DepthCloud(moved, src_n[labels == 0], cKDTree(moved), cloud.spacing, None)
+    from gear.em.joints import JointEstimate
+
+    est = JointEstimate("prismatic", np.array([0.01, -1.0, 0.0]) / np.linalg.norm([0.01, -1.0, 0.0]),
+                        np.zeros(3), 0.19, 0.0, 0.0)
+    out = fit_on_axis(src[labels == 0], src_n[labels == 0], c2, est, np.array([0.0, -1.0, 0.0]), 1.5,
+                      (0.05, 0.02, 0.01))
+    assert abs(out.amount - 0.2) < 1e-3 and np.allclose(out.axis, [0, -1, 0])
