@@ -90,6 +90,10 @@ class InitSettings:
     """Cost of a moved voxel landing on observed surface."""
     cost_neutral: float = 0.3
     """Cost of a moved voxel landing in occluded / unobserved space."""
+    cost_static: float | None = 0.3
+    """Cost of a moved voxel landing on the other state's static surface (a voxel observed in both
+    states, which the static body already explains: a part there would coincide with the body, e.g.
+    a drawer slid onto the flat front of the carcass). None: as supported."""
     cost_violating: float = 1.5
     """Cost of a moved voxel landing in free space."""
     coverage_bonus: float = 1.5
@@ -200,7 +204,7 @@ def _normals(cloud: Cloud, radius: float) -> np.ndarray:
     return np.asarray(pc.normals)
 
 
-def _other_state(cloud: Cloud, normals, grid, dyn, free, bounds) -> scoring.OtherState:
+def _other_state(cloud: Cloud, normals, grid, dyn, both, free, bounds) -> scoring.OtherState:
     """Representatives of the other state on a half-voxel grid over ``bounds``, with a nearest-point
     lookup (distance transform)."""
     lo = bounds[0] - 2.0 * grid.size
@@ -221,7 +225,9 @@ def _other_state(cloud: Cloud, normals, grid, dyn, free, bounds) -> scoring.Othe
     lin[ok] = np.ravel_multi_index(idx[ok].T, grid.shape)
     in_dyn = np.zeros(len(idx), dtype=bool)
     in_dyn[ok] = dyn[idx[ok, 0], idx[ok, 1], idx[ok, 2]]
-    return scoring.OtherState(pts, nrm, col, np.where(in_dyn, lin, -1), free, fine, nearest)
+    on_static = np.zeros(len(idx), dtype=bool)
+    on_static[ok] = both[idx[ok, 0], idx[ok, 1], idx[ok, 2]]
+    return scoring.OtherState(pts, nrm, col, np.where(in_dyn, lin, -1), free, fine, nearest, on_static)
 
 
 def _search_axes(static_pts: np.ndarray) -> list[np.ndarray]:
@@ -258,7 +264,7 @@ def coarse_init(points0, points1, num_parts: int | None = None, settings: InitSe
                     dynamic=[int(dyn0.sum()), int(dyn1.sum())], canonical=canon, degraded=[])
     free = _free(grid, occ[o], [views0, views1][o], b, ev, s)
     nrm = [_normals(c, 2.0 * v) for c in clouds]
-    other = _other_state(clouds[o], nrm[o], grid, dyn[o], free, b)
+    other = _other_state(clouds[o], nrm[o], grid, dyn[o], occ[0] & occ[1], free, b)
     keys, cent, (kn, kc), inverse = voxels.voxel_downsample(grid, clouds[canon].points, nrm[canon], clouds[canon].colors)
     if kn is not None:
         kn = kn / np.maximum(np.linalg.norm(kn, axis=1, keepdims=True), 1e-12)
@@ -309,7 +315,7 @@ def _free(grid, occ_o, views_o, bounds, ev, s: InitSettings) -> np.ndarray:
 
 def _context(grid, occ, dyn_o, free, other, pts_o, nrm_o, o, ev, s: InitSettings, pts_static) -> hyp.SearchContext:
     cg = hyp.coarse_grid(grid, s.search_factor)
-    w = hyp.pool(hyp.overlap_weights(occ[o], dyn_o, free, s), cg, s.search_factor)
+    w = hyp.pool(hyp.overlap_weights(occ[o], dyn_o, occ[0] & occ[1], free, s), cg, s.search_factor)
     w = ndimage.gaussian_filter(w, sigma=s.weight_blur)  # tolerant to aliasing of thin surfaces
     st_pts = grid.origin + (np.argwhere(occ[0] & occ[1]) + 0.5) * grid.size
     axes = _search_axes(st_pts)

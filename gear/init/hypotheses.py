@@ -54,11 +54,14 @@ def pool(fine: np.ndarray, coarse: VoxelGrid, factor: int) -> np.ndarray:
     return out.reshape(X, factor, Y, factor, Z, factor).mean(axis=(1, 3, 5))
 
 
-def overlap_weights(occ_o, dyn_o, free_o, s) -> np.ndarray:
-    """[X, Y, Z] fine weights: the per-voxel cost saving over 'neutral' (see gear.init.scoring)."""
+def overlap_weights(occ_o, dyn_o, both, free_o, s) -> np.ndarray:
+    """[X, Y, Z] fine weights: the per-voxel cost saving over 'neutral' (see gear.init.scoring);
+    ``both`` [X, Y, Z]: voxels occupied in both states (static surface)."""
     w = np.zeros(occ_o.shape)
     w[free_o] = s.cost_neutral - s.cost_violating
     w[occ_o] = s.cost_neutral - s.cost_supported
+    if s.cost_static is not None:
+        w[occ_o & both] = s.cost_neutral - s.cost_static
     w[dyn_o] += s.coverage_bonus
     return w
 

@@ -36,6 +36,8 @@ class OtherState:
     """VoxelGrid at half the voxel size over the same region."""
     nearest: np.ndarray = field(repr=False)
     """[X', Y', Z'] int64 index of the representative point nearest to each fine cell."""
+    on_static: np.ndarray | None = field(default=None, repr=False)
+    """[M] bool: the point lies in a voxel occupied in both states (static surface)."""
 
     def query(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(distance [n], index [n]) of a near-nearest representative of each point (cell lookup of a
@@ -84,6 +86,8 @@ def evaluate(T, pts, normals, colors, other: OtherState, grid, settings) -> tupl
             sup &= dot >= np.cos(np.radians(settings.color_angle_deg)) * np.maximum(nn, 1e-12)
     free = grid.lookup(other.free, y, outside=True).astype(bool)
     cost = np.where(sup, settings.cost_supported, np.where(free, settings.cost_violating, settings.cost_neutral))
+    if settings.cost_static is not None and other.on_static is not None:
+        cost = np.where(sup & other.on_static[j], settings.cost_static, cost)
     covers = np.where(sup, other.dyn_voxel[j], -1)
     return cost, covers
 
