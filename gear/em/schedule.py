@@ -217,9 +217,11 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
     if best[1] is None:  # no M-step ran (e.g. zero iterations): the initial iterate
         best = _checkpoint(app, logits, dqs, types, inp, s, checkpoints, best, s.iterations, "final")
     chosen = best[1]
-    if not angles:
-        types, angles = classify_parts(chosen["dqs"], s.prismatic_threshold_deg)
+    if not angles or any(t is None for t in chosen["types"][1:]):
+        # the chosen iterate precedes the classification (or none ran): classify its own motions
+        types, chosen_angles = classify_parts(chosen["dqs"], s.prismatic_threshold_deg)
         chosen["types"] = types
+        angles = angles or chosen_angles
     sel = {"criterion": "held-out render loss (test views)", "checkpoints": checkpoints, "chosen": chosen["index"]}
     dqs = project_motions(chosen["dqs"], chosen["types"])
     if s.axis_snap_deg > 0 and inp.cloud_other is not None and inp.cloud_canonical is not None:
