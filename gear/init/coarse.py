@@ -18,7 +18,7 @@ import numpy as np
 from scipy import ndimage
 
 from gear.init import hypotheses as hyp
-from gear.init import planes, registration, scoring, voxels
+from gear.init import colour, planes, registration, scoring, voxels
 from gear.init.clusters import components
 
 log = logging.getLogger(__name__)
@@ -36,8 +36,10 @@ class InitSettings:
     """The FFT rotation × translation search runs on voxels this many times larger."""
     axis_snap_deg: float = 15.0
     """Hypotheses whose joint axis is this close to a world / body axis are also tried snapped to it."""
-    split_min_gain: float = 1.0
-    """A further motion inside an already explained component must gain this much per voxel."""
+    split_min_gain: float = 0.5
+    """A further motion inside an already explained component must gain this much per voxel (a second
+    door on the same hinge line lands many voxels in space the first door's motion left occluded, so
+    its gain per voxel is modest: fridge 0.97; spurious splits are rejected by min_coverage_frac)."""
     sweep_check: bool = False
     """Points that pass through the static body along a hypothesis's own joint path count as violating
     (off: on oven / box_flip it did not remove the flipped-slab reading, and drawer runners trip it)."""
@@ -90,6 +92,10 @@ class InitSettings:
     """Cost of a moved voxel landing on observed surface."""
     cost_neutral: float = 0.3
     """Cost of a moved voxel landing in occluded / unobserved space."""
+    cost_clash: float | None = None
+    """Cost of a moved voxel landing on the other state's observed surface of another colour (the
+    camera saw something else there). None: as neutral. Off: at 1.0 the boundary voxels of correctly
+    moved parts, next to differently coloured surfaces, tipped box_flip and table_drawers."""
     cost_static: float | None = 0.3
     """Cost of a moved voxel landing on the other state's static surface (a voxel observed in both
     states, which the static body already explains: a part there would coincide with the body, e.g.
@@ -104,6 +110,11 @@ class InitSettings:
     """... and this fraction of them must violate free space when left static."""
     min_part_frac: float = 0.02
     """... and cover at least this fraction of all canonical dynamic voxels (x relax)."""
+    min_coverage_frac: float = 0.02
+    """... and newly cover other-state dynamic voxels numbering at least this fraction of the voxels
+    it takes over: a part seen in one state is seen (somewhere) in the other; a motion that only hides
+    voxels in occluded space or on static surface explains nothing (slim drawers: ~0.05, spurious
+    splits: < 0.01)."""
     min_part_voxels: int = 8
     """... and at least this many voxels."""
     merge_motion: float = 2.0
@@ -268,7 +279,7 @@ def coarse_init(points0, points1, num_parts: int | None = None, settings: InitSe
     keys, cent, (kn, kc), inverse = voxels.voxel_downsample(grid, clouds[canon].points, nrm[canon], clouds[canon].colors)
     if kn is not None:
         kn = kn / np.maximum(np.linalg.norm(kn, axis=1, keepdims=True), 1e-12)
-    ctx = _context(grid, occ, dyn[o], free, other, clouds[o].points, nrm[o], o, ev, s, clouds[canon].points)
+    ctx = _context(grid, occ, dyn[o], free, other, clouds[o], nrm[o], o, ev, s, clouds[canon].points)
     lab_grid, clusters = components(dyn[canon], max(3, int(s.min_cluster_frac * len(keys))))
     key_lab = lab_grid[keys[:, 0], keys[:, 1], keys[:, 2]]  # [M] component of each canonical voxel
     rng = np.random.default_rng(0)
@@ -313,10 +324,19 @@ def _free(grid, occ_o, views_o, bounds, ev, s: InitSettings) -> np.ndarray:
     return free
 
 
-def _context(grid, occ, dyn_o, free, other, pts_o, nrm_o, o, ev, s: InitSettings, pts_static) -> hyp.SearchContext:
+def _context(grid, occ, dyn_o, free, other, cloud_o, nrm_o, o, ev, s: InitSettings, pts_static) -> hyp.SearchContext:
     cg = hyp.coarse_grid(grid, s.search_factor)
-    w = hyp.pool(hyp.overlap_weights(occ[o], dyn_o, occ[0] & occ[1], free, s), cg, s.search_factor)
-    w = ndimage.gaussian_filter(w, sigma=s.weight_blur)  # tolerant to aliasing of thin surfaces
+    fine_w = hyp.overlap_weights(occ[o], dyn_o, occ[0] & occ[1], free, s)  # [X, Y, Z]
+    w = ndimage.gaussian_filter(hyp.pool(fine_w, cg, s.search_factor), sigma=s.weight_blur)  # aliasing-tolerant
+    support = None
+    if cloud_o.colors is not None and s.color_angle_deg is not None:
+        keys, _, (col,), _ = voxels.voxel_downsample(grid, cloud_o.points, cloud_o.colors)
+        free_w = np.where(occ[o], 0.0, fine_w)
+        clash = 0.0 if s.cost_clash is None else s.cost_neutral - s.cost_clash
+        support = colour.ColourSupport(keys, fine_w[keys[:, 0], keys[:, 1], keys[:, 2]], colour.unit(col), clash,
+                                       ndimage.gaussian_filter(hyp.pool(free_w, cg, s.search_factor),
+                                                               sigma=s.weight_blur))
+    pts_o = cloud_o.points
     st_pts = grid.origin + (np.argwhere(occ[0] & occ[1]) + 0.5) * grid.size
     axes = _search_axes(st_pts)
     ev["search_axes"] = [np.round(a, 4).tolist() for a in axes]
@@ -329,7 +349,7 @@ def _context(grid, occ, dyn_o, free, other, pts_o, nrm_o, o, ev, s: InitSettings
     both[ok] = (occ[0] & occ[1])[st_idx[ok, 0], st_idx[ok, 1], st_idx[ok, 2]]
     tree = cKDTree(pts_static[both]) if both.sum() >= 10 else None
     return hyp.SearchContext(grid, cg, w, registration.rotation_set(axes, s.rotation_step_deg), other, target,
-                             hyp.near_object(occ[0] | occ[1], s.hinge_max_dist), s, tree, axes)
+                             hyp.near_object(occ[0] | occ[1], s.hinge_max_dist), s, tree, axes, support)
 
 
 def _select(ctx, evals, ident, centers, fulls, canon_pts, inverse, rows, num_parts, ev):

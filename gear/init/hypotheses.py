@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from gear.init import planes, registration, scoring
+from gear.init import colour, planes, registration, scoring
 from gear.init.voxels import VoxelGrid
 
 
@@ -36,6 +36,8 @@ class SearchContext:
     """scipy cKDTree of the static body's points (voxels occupied in both states), for sweep checks."""
     axes: list = field(default_factory=list, repr=False)
     """[3] candidate joint axis directions (world + the static body's principal axes)."""
+    colour_support: object = field(default=None, repr=False)
+    """gear.init.colour.ColourSupport when both states have colours (colour-gated search weights)."""
 
 
 def coarse_grid(grid: VoxelGrid, factor: int) -> VoxelGrid:
@@ -94,8 +96,12 @@ def hypotheses(ctx: SearchContext, ci: int, search, full, raw: np.ndarray) -> li
     pts, nrm, col = search
     # translations (prismatic family) and rotations (revolute family) each get their own quota, so
     # neither family crowds the other out of the candidate list
-    slides = registration.fft_search(pts, ctx.weights, ctx.coarse, ctx.rotations[:1], s.translation_peaks)
-    turns = registration.fft_search(pts, ctx.weights, ctx.coarse, ctx.rotations[1:], s.peaks_per_rotation)
+    w = ctx.weights
+    if ctx.colour_support is not None and col is not None:
+        w = colour.gated_weights(ctx.colour_support, col, ctx.grid.shape, ctx.coarse, s.search_factor,
+                                 s.color_angle_deg, s.weight_blur)
+    slides = registration.fft_search(pts, w, ctx.coarse, ctx.rotations[:1], s.translation_peaks)
+    turns = registration.fft_search(pts, w, ctx.coarse, ctx.rotations[1:], s.peaks_per_rotation)
     cands = registration.distinct(slides, pts, 1.0 * ctx.coarse.size, s.translation_peaks)
     cands += registration.distinct(turns, pts, 1.0 * ctx.coarse.size, s.candidates_per_cluster)
     Ts = [(c.T, "fft") for c in cands]

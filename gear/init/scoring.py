@@ -72,24 +72,35 @@ def evaluate(T, pts, normals, colors, other: OtherState, grid, settings) -> tupl
     v = grid.size
     y = pts @ T[:3, :3].T + T[:3, 3]  # [n, 3]
     d, j = other.query(y)
-    sup = d < settings.support_dist * v
+    near = d < settings.support_dist * v
+    sup = near.copy()
     if normals is not None and other.normals is not None:
         n = normals @ T[:3, :3].T
         sup &= np.abs(np.sum(n * other.normals[j], axis=1)) >= settings.normal_cos
+    clash = np.zeros(len(y), dtype=bool)
     if colors is not None and other.colors is not None:
-        oc = other.colors[j]
-        if settings.color_tol is not None:
-            sup &= np.linalg.norm(colors - oc, axis=1) <= settings.color_tol
-        if settings.color_angle_deg is not None:  # direction of the RGB vector: shading-invariant
-            dot = np.sum(colors * oc, axis=1)
-            nn = np.linalg.norm(colors, axis=1) * np.linalg.norm(oc, axis=1)
-            sup &= dot >= np.cos(np.radians(settings.color_angle_deg)) * np.maximum(nn, 1e-12)
+        ok = colour_match(colors, other.colors[j], settings)
+        sup &= ok
+        clash = near & ~ok
     free = grid.lookup(other.free, y, outside=True).astype(bool)
     cost = np.where(sup, settings.cost_supported, np.where(free, settings.cost_violating, settings.cost_neutral))
     if settings.cost_static is not None and other.on_static is not None:
         cost = np.where(sup & other.on_static[j], settings.cost_static, cost)
+    if settings.cost_clash is not None:
+        cost = np.where(clash, settings.cost_clash, cost)
     covers = np.where(sup, other.dyn_voxel[j], -1)
     return cost, covers
+
+
+def colour_match(a: np.ndarray, b: np.ndarray, settings) -> np.ndarray:
+    """[n] bool: RGB ``a`` [n, 3] and ``b`` [n, 3] agree (distance and / or direction, see InitSettings)."""
+    ok = np.ones(len(a), dtype=bool)
+    if settings.color_tol is not None:
+        ok &= np.linalg.norm(a - b, axis=1) <= settings.color_tol
+    if settings.color_angle_deg is not None:  # direction of the RGB vector: shading-invariant
+        nn = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+        ok &= np.sum(a * b, axis=1) >= np.cos(np.radians(settings.color_angle_deg)) * np.maximum(nn, 1e-12)
+    return ok
 
 
 @dataclass
@@ -131,7 +142,8 @@ def select_parts(evals: list[Evaluation], identity: list[np.ndarray], centers: l
             gain = float((cur[c] - e.cost)[sw].sum()) + settings.coverage_bonus * len(new_cov)
             moved = float(np.mean(identity[c][sw] >= settings.cost_violating))
             g_min = settings.split_min_gain if labels[c].any() else settings.min_gain
-            ok = gain / n_sw >= g_min * relax and moved >= settings.min_moved_frac * relax
+            ok = (gain / n_sw >= g_min * relax and moved >= settings.min_moved_frac * relax
+                  and len(new_cov) >= settings.min_coverage_frac * relax * n_sw)
             if ok and (best is None or gain > best[0]):
                 best = (gain, e_i, sw, new_cov, moved, n_sw)
         if best is None:
