@@ -11,7 +11,7 @@ from gear.em.joints import extract_joint
 from gear.init.planes import rotation_about_line
 
 SETTINGS = SimpleNamespace(axis_snap_deg=2.0, axis_snap_rmse_tol=0.25, axis_snap_inlier_tol=0.05,
-                           axis_snap_loss_tol=0.002, icp_radii=(0.02, 0.01, 0.005), icp_iters=15,
+                           axis_snap_loss_tol=0.05, icp_radii=(0.02, 0.01, 0.005), icp_iters=15,
                            prismatic_threshold_deg=10.0)
 
 

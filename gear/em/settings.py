@@ -97,8 +97,10 @@ class EMSettings:
     several-fold) ..."""
     axis_snap_inlier_tol: float = 0.05
     """... its inlier share may be lower by this fraction ..."""
-    axis_snap_loss_tol: float = 0.002
-    """... and its held-out render loss by this fraction."""
+    axis_snap_loss_tol: float = 0.05
+    """... and its held-out render loss by this fraction. The held-out loss also carries the surfaces one
+    state never saw (box_flip's lid top is seen only when closed): there the aligned joint fits the depth
+    10x better (RMS) and is 0.03° from the truth instead of 0.15°, yet renders 2.8% worse."""
     merge_tol: float = 0.01
     """After every M-step, two movable parts whose motions differ by less than this (RMS over their
     surfels, relative to the bounding diagonal) and whose surfels touch are merged into one: two states
