@@ -51,6 +51,10 @@ class InitSettings:
     """... path samples (at most; ~half a voxel of motion per step)."""
     hinge_max_dist: int = 3
     """A revolute hypothesis's axis must pass within this many voxels of an observed point."""
+    split_clearance: float = 3.0
+    """Split searches use residual voxels this many voxels away from the voxels an accepted motion
+    supports (when enough remain): the hidden far face of a moved slab (a door's inner face) stays
+    with its part instead of seeding a duplicate motion."""
     split_rounds: int = 2
     """Rounds of re-searching motions on the unexplained residual of explained components."""
     dilation: int = 1
@@ -366,8 +370,12 @@ def _select(ctx, evals, ident, centers, fulls, canon_pts, inverse, rows, num_par
             # moved voxels no accepted motion lands on observed surface (still violating, or only hidden:
             # e.g. a second door on the same hinge side, over-rotated into the body by the first's motion)
             resid = (c > s.cost_supported) & (ident[ci] >= s.cost_violating)
-            if resid.sum() < max(s.min_part_voxels, s.split_min_frac * len(lab)):
+            n_min = max(s.min_part_voxels, s.split_min_frac * len(lab))
+            if resid.sum() < n_min:
                 continue
+            far = _away_from_support(centers[ci], resid, c <= s.cost_supported, s.split_clearance * ctx.grid.size)
+            if far.sum() >= n_min:  # the unsupported far side of an explained part is not a new part
+                resid = far
             sub = tuple(None if a is None else a[resid] for a in fulls[ci])
             raw = canon_pts[np.isin(inverse, rows[ci][resid])]
             new += [dataclasses.replace(e, source=e.source + f"+split{rnd + 1}")
@@ -382,6 +390,17 @@ def _select(ctx, evals, ident, centers, fulls, canon_pts, inverse, rows, num_par
         parts, vlabels, decisions, _ = scoring.select_parts(evals, ident, centers, ctx.grid, s, relax=0.25,
                                                             max_parts=num_parts)
     return parts, vlabels, decisions
+
+
+def _away_from_support(pts: np.ndarray, resid: np.ndarray, supported: np.ndarray, dist: float) -> np.ndarray:
+    """[n] bool: residual voxels farther than ``dist`` from every supported voxel of the cluster."""
+    if not supported.any() or dist <= 0:
+        return resid
+    from scipy.spatial import cKDTree
+
+    out = resid.copy()
+    out[resid] = cKDTree(pts[supported]).query(pts[resid], k=1)[0] > dist
+    return out
 
 
 def _assemble(canon, inverse, rows, vlabels, parts, centers, v, ev, s: InitSettings) -> CoarseInit:

@@ -126,45 +126,52 @@ def select_parts(evals: list[Evaluation], identity: list[np.ndarray], centers: l
     parts: list[_Part] = []
     total = sum(len(c) for c in identity)
     min_vox = max(settings.min_part_voxels, int(settings.min_part_frac * relax * total))
-    decisions = []
-    used = set()
+    decisions: list[dict] = []
+    used: set[int] = set()
     while max_parts is None or len(parts) < max_parts:
-        best = None
-        for e_i, e in enumerate(evals):
-            if e_i in used:
-                continue
-            c = e.cluster
-            sw = e.cost < cur[c] - 1e-9
-            n_sw = int(sw.sum())
-            if n_sw < min_vox or (labels[c].any() and n_sw < settings.split_min_frac * relax * len(cur[c])):
-                continue
-            new_cov = set(np.unique(e.covers[sw & (e.covers >= 0)]).tolist()) - covered
-            gain = float((cur[c] - e.cost)[sw].sum()) + settings.coverage_bonus * len(new_cov)
-            moved = float(np.mean(identity[c][sw] >= settings.cost_violating))
-            g_min = settings.split_min_gain if labels[c].any() else settings.min_gain
-            ok = (gain / n_sw >= g_min * relax and moved >= settings.min_moved_frac * relax
-                  and len(new_cov) >= settings.min_coverage_frac * relax * n_sw)
-            if ok and (best is None or gain > best[0]):
-                best = (gain, e_i, sw, new_cov, moved, n_sw)
-        if best is None:
+        recs = [r for e_i, e in enumerate(evals) if e_i not in used
+                for r in [_candidate(e_i, e, cur, labels, identity, covered, settings, relax, min_vox)] if r]
+        acc = [r for r in recs if r["ok"]]
+        if not acc:
+            best_rej = sorted(recs, key=lambda r: -r["gain"])[:3]  # evidence: why the search stopped
+            decisions.append(dict(stop=True, best_rejected=[{k: v for k, v in r.items() if k not in ("sw", "new_cov")}
+                                                            for r in best_rej]))
             break
-        gain, e_i, sw, new_cov, moved, n_sw = best
-        e = evals[e_i]
-        used.add(e_i)
+        r = max(acc, key=lambda r: r["gain"])
+        e, sw = evals[r["eval"]], r["sw"]
+        used.add(r["eval"])
         k = _merge_target(parts, e, labels, centers, grid, settings)
         if k is None:
-            parts.append(_Part(e.T, gain, [e.cluster], e.source))
+            parts.append(_Part(e.T, r["gain"], [e.cluster], e.source))
             k = len(parts)
         else:
-            parts[k - 1].gain += gain
+            parts[k - 1].gain += r["gain"]
             parts[k - 1].clusters.append(e.cluster)
         cur[e.cluster][sw] = e.cost[sw]
         labels[e.cluster][sw] = k
-        covered |= new_cov
-        decisions.append(dict(cluster=int(e.cluster), part=int(k), gain=round(gain, 2), voxels=n_sw,
-                              gain_per_voxel=round(gain / n_sw, 3), moved_frac=round(moved, 3),
-                              new_coverage=len(new_cov), source=e.source))
+        covered |= r["new_cov"]
+        decisions.append(dict(part=int(k), **{k_: v for k_, v in r.items() if k_ not in ("sw", "new_cov", "ok", "eval")}))
     return [p.__dict__ for p in parts], labels, decisions, cur
+
+
+def _candidate(e_i, e: Evaluation, cur, labels, identity, covered, settings, relax, min_vox) -> dict | None:
+    """The acceptance record of hypothesis ``e`` against the current explanation (None when it takes
+    over too few voxels to be considered)."""
+    c = e.cluster
+    sw = e.cost < cur[c] - 1e-9  # [n] voxels it would take over
+    n_sw = int(sw.sum())
+    split = bool(labels[c].any())
+    if n_sw < min_vox or (split and n_sw < settings.split_min_frac * relax * len(cur[c])):
+        return None
+    new_cov = set(np.unique(e.covers[sw & (e.covers >= 0)]).tolist()) - covered
+    gain = float((cur[c] - e.cost)[sw].sum()) + settings.coverage_bonus * len(new_cov)
+    moved = float(np.mean(identity[c][sw] >= settings.cost_violating))
+    g_min = settings.split_min_gain if split else settings.min_gain
+    why = [w for w, bad in (("gain", gain / n_sw < g_min * relax), ("moved", moved < settings.min_moved_frac * relax),
+                            ("coverage", len(new_cov) < settings.min_coverage_frac * relax * n_sw)) if bad]
+    return dict(eval=e_i, ok=not why, sw=sw, new_cov=new_cov, cluster=int(c), gain=round(gain, 2), voxels=n_sw,
+                gain_per_voxel=round(gain / n_sw, 3), moved_frac=round(moved, 3), new_coverage=len(new_cov),
+                source=e.source, rejected_for=why)
 
 
 def _merge_target(parts, e: Evaluation, labels, centers, grid, settings) -> int | None:
