@@ -62,3 +62,23 @@ def test_different_motions_stay_apart():
     logits, dqs2, types, angles, merges = merge_duplicates(means, _logits(labels, 4), dqs, (None, "r", "r", "r"),
                                                            [0.0, 40.0, 50.0, 40.0], 5.0, 0.01, 0.2)
     assert merges == [] and dqs2.shape == (4, 8) and types == (None, "r", "r", "r")
+
+
+def test_depth_evidence_merges_a_spun_piece_but_never_a_far_one():
+    """A piece whose own motion differs (a round porthole spun by ICP) is merged when the depth says the
+    bigger neighbour's motion explains it; the separate far piece is never asked about."""
+    means, labels = _scene(1.0)
+    T = np.stack([np.eye(4), _rot_z(40.0), _rot_z(75.0), _rot_z(75.0)])
+    asked = []
+
+    def explains(big, small, transforms, lab):
+        asked.append((big, small))
+        return (big, small) == (1, 2) and (lab == small).sum() == 300
+
+    pairs = duplicate_pairs(means, labels, T, 5.0, 0.01, 0.2, explains)
+    assert [(p["a"], p["b"], p["by"]) for p in pairs] == [(1, 2, "depth")]
+    assert all(3 not in q for q in asked)
+    dqs = dq_from_matrix(torch.from_numpy(T)).float()
+    _, dqs2, _, _, merges = merge_duplicates(means, _logits(labels, 4), dqs, (None,) * 4, [], 5.0, 0.01, 0.2,
+                                             explains)
+    assert [(m["kept"], m["removed"], m["by"]) for m in merges] == [(1, 2, "depth")] and dqs2.shape == (3, 8)

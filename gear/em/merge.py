@@ -2,9 +2,12 @@
 
 Two observed states cannot tell apart two adjacent bodies that made the same rigid motion, so keeping
 both only splits one real part in two (e.g. a laptop lid cut along a texture edge by the coarse init).
-After an M-step, parts are merged when their motions, applied to the surfels of both, differ by less
-than a fraction of the object's size (RMS), and their surfels touch. Parts that moved differently, or
-that are separated by static surfels (two drawers opened by the same amount), are kept apart.
+After an M-step, touching parts are merged when their motions, applied to the surfels of both, differ
+by less than a fraction of the object's size (RMS), or when the smaller part's observed depth lands on
+the other state's depth as well under the larger part's motion as under its own (a rotationally
+symmetric piece, e.g. a round porthole, can spin under ICP to a different motion that fits equally
+well). Parts that moved differently, or that are separated by static surfels (two drawers opened by the
+same amount), are kept apart.
 """
 from __future__ import annotations
 
@@ -30,22 +33,30 @@ def _touch(a: np.ndarray, b: np.ndarray, radius: float) -> bool:
 
 
 def duplicate_pairs(means: np.ndarray, labels: np.ndarray, transforms: np.ndarray, scale: float, tol: float,
-                    touch_radius: float) -> list[dict]:
-    """Pairs (a < b) of movable parts that move alike (gap < ``tol`` x ``scale``) and touch (surfels within
-    ``touch_radius``), most similar first; each as dict(a, b, gap_rel)."""
+                    touch_radius: float, explains=None) -> list[dict]:
+    """Pairs of touching movable parts (surfels within ``touch_radius``) that are one part: they move
+    alike (gap < ``tol`` x ``scale``), or ``explains(big, small, transforms, labels)`` says the bigger part's
+    motion fits the smaller one's data as well as its own. Most similar first; each as dict(a, b,
+    gap_rel, by) with a the part with more surfels."""
     out = []
     K = transforms.shape[0] - 1
+    counts = np.bincount(labels, minlength=K + 1)
     for a in range(1, K + 1):
         for b in range(a + 1, K + 1):
+            if not _touch(means[labels == a], means[labels == b], touch_radius):
+                continue
+            big, small = (a, b) if counts[a] >= counts[b] else (b, a)
             pts = means[(labels == a) | (labels == b)]
             gap = motion_gap(pts, transforms[a], transforms[b]) / max(scale, 1e-12)
-            if gap < tol and _touch(means[labels == a], means[labels == b], touch_radius):
-                out.append({"a": a, "b": b, "gap_rel": round(gap, 6)})
+            if gap < tol:
+                out.append({"a": big, "b": small, "gap_rel": round(gap, 6), "by": "motion"})
+            elif explains is not None and explains(big, small, transforms, labels):
+                out.append({"a": big, "b": small, "gap_rel": round(gap, 6), "by": "depth"})
     return sorted(out, key=lambda p: p["gap_rel"])
 
 
 def merge_duplicates(means: np.ndarray, logits: torch.Tensor, dqs: torch.Tensor, types: tuple, angles: list,
-                     scale: float, tol: float, touch_radius: float):
+                     scale: float, tol: float, touch_radius: float, explains=None):
     """Merge every pair of parts from ``duplicate_pairs`` (repeatedly, most similar first).
 
     logits [N, K+1], dqs [K+1, 8]; the merged part keeps the motion of the part with more surfels and
@@ -55,11 +66,10 @@ def merge_duplicates(means: np.ndarray, logits: torch.Tensor, dqs: torch.Tensor,
     while True:
         labels = logits.argmax(1).numpy()
         T = dq_to_matrix(dqs.double()).numpy()
-        pairs = duplicate_pairs(means, labels, T, scale, tol, touch_radius)
+        pairs = duplicate_pairs(means, labels, T, scale, tol, touch_radius, explains)
         if not pairs:
             return logits, dqs, types, angles, merges
-        a, b = pairs[0]["a"], pairs[0]["b"]
-        keep, drop = (a, b) if (labels == a).sum() >= (labels == b).sum() else (b, a)
+        keep, drop = pairs[0]["a"], pairs[0]["b"]
         merged = torch.logsumexp(torch.stack([logits[:, keep], logits[:, drop]]), dim=0)
         logits = logits.clone()
         logits[:, keep] = merged
@@ -67,4 +77,4 @@ def merge_duplicates(means: np.ndarray, logits: torch.Tensor, dqs: torch.Tensor,
         logits, dqs = logits[:, cols].contiguous(), dqs[cols].contiguous()
         types = tuple(types[k] for k in cols) if len(types) > max(cols) else types
         angles = [angles[k] for k in cols] if len(angles) > max(cols) else angles
-        merges.append({"kept": keep, "removed": drop, "gap_rel": pairs[0]["gap_rel"]})
+        merges.append({"kept": keep, "removed": drop, "gap_rel": pairs[0]["gap_rel"], "by": pairs[0]["by"]})

@@ -190,7 +190,8 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
             dqs, hist = run_mstep(app.surfels, labels, dqs, types, train, length, inp.scale, s, gen, app.params())
             if s.merge_tol > 0 and dqs.shape[0] > 2:
                 logits, dqs, types, angles, merges = merge_duplicates(
-                    means, logits, dqs, types, angles, inp.scale, s.merge_tol, spacing * s.connect_radius)
+                    means, logits, dqs, types, angles, inp.scale, s.merge_tol, spacing * s.connect_radius,
+                    _depth_explains(inp, means, normals, s))
                 if merges:
                     k1 = dqs.shape[0]
                     rec["merged"] = merges
@@ -243,6 +244,29 @@ def _snap_axes(app, logits, dqs, types, inp: EMInputs, means, normals, s: EMSett
     T, rec = snap_joints(src_p, src_n, src_l, dq_to_matrix(dqs.double()).numpy(), types, inp.cloud_other,
                          inp.scale, s, heldout)
     return project_motions(dq_from_matrix(torch.from_numpy(T)).to(dqs.dtype), types), rec
+
+
+def _depth_explains(inp: EMInputs, means, normals, s: EMSettings):
+    """callable(big, small, transforms [K+1, 4, 4], surfel labels [N]) -> bool: the bigger part's motion
+    puts the smaller part's observed depth on the other state's depth as well as its own motion does
+    (RMS and inlier share within ``merge_rmse_tol`` / ``merge_inlier_tol``); None without depth."""
+    if inp.cloud_other is None:
+        return None
+    from gear.em.snap import fit_residual
+
+    # label every ICP source point by its surfel index, then by the surfel's current part
+    src_p, src_n, surf = _icp_source(inp, means, normals, np.arange(len(means)), s)
+    radius = max(min(s.icp_radii) * inp.scale, 3.0 * inp.cloud_other.spacing)
+
+    def explains(big, small, T, labels) -> bool:
+        sel = labels[surf] == small
+        if sel.sum() < 10:
+            return False
+        r_own, i_own = fit_residual(src_p[sel], src_n[sel], inp.cloud_other, T[small], radius)
+        r_big, i_big = fit_residual(src_p[sel], src_n[sel], inp.cloud_other, T[big], radius)
+        return r_big <= r_own * (1.0 + s.merge_rmse_tol) and i_big >= i_own * (1.0 - s.merge_inlier_tol)
+
+    return explains
 
 
 def _icp_source(inp: EMInputs, means, normals, labels, s: EMSettings):

@@ -105,6 +105,11 @@ class EMSettings:
     """After every M-step, two movable parts whose motions differ by less than this (RMS over their
     surfels, relative to the bounding diagonal) and whose surfels touch are merged into one: two states
     cannot tell them apart (0 = never merge)."""
+    merge_rmse_tol: float = 0.25
+    """... or when the bigger part's motion puts the smaller one's observed depth on the other state's
+    depth with an RMS at most this fraction worse than its own motion does ..."""
+    merge_inlier_tol: float = 0.05
+    """... and an inlier share at most this fraction lower (a symmetric piece spun by ICP)."""
     min_part_surfels: int = 30
     """A movable part left with fewer canonical surfels is dropped (recorded as a degradation)."""
     sam_checkpoint: str = ""
