@@ -165,3 +165,41 @@ def test_coarse_init_scale_free(tmp_path):
     assert abs(b.amounts[0] - k * a.amounts[0]) < 0.05 * k * a.amounts[0]
     assert abs(b.voxel_size - k * a.voxel_size) < 1e-9 * k
     del load_scene
+
+
+def test_colour_match_is_shading_invariant():
+    from gear.init.scoring import colour_match
+
+    s = InitSettings()
+    base = np.array([[0.8, 0.3, 0.2]] * 3)
+    other = np.stack([0.45 * base[0], [0.8, 0.6, 0.2], [0.2, 0.3, 0.8]])  # shaded same / other hues
+    assert colour_match(base, other, s).tolist() == [True, False, False]
+
+
+def test_colour_gated_weights_keep_only_matching_support():
+    from gear.init import colour, hypotheses as hyp
+
+    grid = voxels.VoxelGrid(np.zeros(3), 1.0, (8, 8, 8))
+    keys = np.array([[1, 1, 1], [6, 6, 6]])
+    sup = colour.ColourSupport(keys, np.array([1.0, 1.0]), colour.unit(np.array([[1.0, 0.1, 0.1], [0.1, 0.1, 1.0]])),
+                               0.0, np.zeros((4, 4, 4)))
+    w = colour.gated_weights(sup, np.array([[0.5, 0.05, 0.05]] * 5), grid.shape, hyp.coarse_grid(grid, 2), 2, 6.0, 0.0)
+    assert w[0, 0, 0] > 0 and w[3, 3, 3] == 0  # the red voxel keeps its weight, the blue one loses it
+
+
+def test_selection_needs_new_coverage():
+    """A motion that only hides a cluster (no other-state dynamic voxel covered) is no part."""
+    from gear.init.scoring import Evaluation, select_parts
+
+    s = InitSettings()
+    n = 200
+    ident = [np.full(n, s.cost_violating)]
+    centers = [np.random.default_rng(0).random((n, 3))]
+    grid = voxels.VoxelGrid(np.zeros(3), 0.05, (20, 20, 20))
+    hide = Evaluation(0, np.eye(4), np.full(n, s.cost_neutral), np.full(n, -1), "hide")
+    parts, _, dec, _ = select_parts([hide], ident, centers, grid, s)
+    assert parts == [] and dec[-1]["best_rejected"][0]["rejected_for"] == ["coverage"]
+    cov = np.where(np.arange(n) < 20, np.arange(n), -1)  # lands 20 voxels on other-state dynamic surface
+    seen = Evaluation(0, np.eye(4), np.where(cov >= 0, s.cost_supported, s.cost_neutral), cov, "seen")
+    parts, labels, _, _ = select_parts([hide, seen], ident, centers, grid, s)
+    assert len(parts) == 1 and parts[0]["source"] == "seen" and labels[0].all()

@@ -6,7 +6,9 @@ parts (PCA aspect > 3) rotate about the intersection line of their planes in the
 Beyond the seed (see gear.init.scoring): K is estimated when not given, one component holding
 several rigid motions is split (flush drawers), and 180° rotations compete with translations on
 equal terms (both are in the exhaustive rotation × translation search and are scored with free space,
-normals and colours), so a half-turn is not mistaken for a slide.
+normals and shading-invariant colours), so a half-turn is not mistaken for a slide. The search
+weights are colour-gated per cluster (gear.init.colour), and a part must cover some of the other
+state's dynamic voxels (see gear.init.scoring).
 """
 from __future__ import annotations
 

@@ -2,14 +2,20 @@
 (movable parts) that explains all clusters — which is how K is estimated and merged flush parts split.
 
 Each canonical dynamic voxel, moved by a hypothesis T into the other state, is
-- supported: it lands on the other state's observed surface (near a point, normals and colours agree);
+- supported: it lands on the other state's observed surface (near a point, normals agree, RGB
+  directions agree — shading scales a colour, so the direction survives a turn towards the light);
+- on static surface: supported, but by a voxel observed in both states, which the static body
+  already explains (a drawer slid onto the carcass's flat front) — costs as neutral by default;
 - violating: it lands in space the other state's cameras see through (free space);
 - neutral: otherwise (occluded or unobserved space; e.g. a closed drawer's hidden sides).
-Costs are (supported, neutral, violating) = settings.cost_*. Identity (the static part) is the
-baseline; a hypothesis is accepted as a movable part when the voxels it takes over improve by at
-least ``min_gain`` on average, enough of them were violating at identity (the part really moved),
-and it is at least ``min_part_frac`` of the object. Covering other-state dynamic voxels that no part
-has covered yet earns ``coverage_bonus`` per voxel.
+Identity (the static part) is the baseline; a hypothesis is accepted as a movable part when the
+voxels it takes over improve by at least ``min_gain`` on average (``split_min_gain`` inside an
+already explained cluster), enough of them were violating at identity (the part really moved), it
+is at least ``min_part_frac`` of the object, and it newly covers other-state dynamic voxels
+numbering ``min_coverage_frac`` of its voxels (a part seen in one state is seen in the other; a
+motion that only hides voxels explains nothing). Covering other-state dynamic voxels that no part
+has covered yet earns ``coverage_bonus`` per voxel. The decision log holds every acceptance and,
+where the search stopped, the best rejected candidates with the failed criteria.
 """
 from __future__ import annotations
 
