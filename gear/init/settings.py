@@ -1,0 +1,119 @@
+"""Coarse-init settings (preset table ``[init]``); see gear.init.coarse and gear.init.scoring."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class InitSettings:
+    """Coarse-init settings (preset table ``[init]``). Lengths are relative to the voxel or object."""
+
+    voxel_frac: float = 0.01
+    """Voxel edge as a fraction of the object's bounding diagonal (the seed's 0.1 / 0.01 of its unit
+    scale are ~4% / ~0.4% of a diagonal). 1% keeps slim drawer fronts (~8% of the diagonal) dynamic
+    after the 1-voxel dilation; flush parts are split by motion, not by a finer grid."""
+    search_factor: int = 2
+    """The FFT rotation × translation search runs on voxels this many times larger."""
+    axis_snap_deg: float = 15.0
+    """Hypotheses whose joint axis is this close to a world / body axis are also tried snapped to it."""
+    split_min_gain: float = 0.5
+    """A further motion inside an already explained component must gain this much per voxel (a second
+    door on the same hinge line lands many voxels in space the first door's motion left occluded, so
+    its gain per voxel is modest: fridge 0.97; spurious splits are rejected by min_coverage_frac)."""
+    sweep_check: bool = False
+    """Points that pass through the static body along a hypothesis's own joint path count as violating
+    (off: on oven / box_flip it did not remove the flipped-slab reading, and drawer runners trip it)."""
+    sweep_clearance: float = 0.35
+    """... 'through' = within this many voxels of a static point mid-path."""
+    sweep_until: float = 0.85
+    """... along this fraction of the path (the end rests against the body)."""
+    sweep_max_steps: int = 48
+    """... path samples (at most; ~half a voxel of motion per step)."""
+    hinge_max_dist: int = 3
+    """A revolute hypothesis's axis must pass within this many voxels of an observed point."""
+    split_clearance: float = 3.0
+    """Split searches use residual voxels this many voxels away from the voxels an accepted motion
+    supports (when enough remain): the hidden far face of a moved slab (a door's inner face) stays
+    with its part instead of seeding a duplicate motion."""
+    split_rounds: int = 2
+    """Rounds of re-searching motions on the unexplained residual of explained components."""
+    dilation: int = 1
+    """Morphological dilation of the static set V0 ∩ V1, in voxels (seed: 1)."""
+    pad_frac: float = 0.35
+    """Grid padding on every side, fraction of the diagonal (room for FFT translations)."""
+    min_cluster_frac: float = 0.002
+    """Components smaller than this fraction of the canonical occupied voxels are ignored."""
+    rotation_step_deg: float = 10.0
+    """Angle step of the rotation search about each candidate axis."""
+    weight_blur: float = 0.5
+    """Gaussian blur (coarse voxels) of the FFT overlap weights."""
+    peaks_per_rotation: int = 2
+    """Translation peaks kept per rotation in the FFT search."""
+    candidates_per_cluster: int = 5
+    """Distinct rotation hypotheses per component refined by ICP and scored."""
+    translation_peaks: int = 4
+    """Distinct pure-translation hypotheses per component (rotation = identity)."""
+    support_dist: float = 0.9
+    """A moved voxel is supported within this many voxels of an other-state point."""
+    normal_cos: float = 0.5
+    """|n·n'| needed for support (unoriented normals)."""
+    color_tol: float | None = None
+    """Max RGB distance for support when both states have colours (None: not tested). Off by default:
+    rendered / captured colours carry shading, so a face that turns towards or away from the light
+    (a flipped lid, a folded-down oven door) changes its RGB far beyond any useful tolerance."""
+    color_angle_deg: float | None = 6.0
+    """Max angle between the RGB vectors for support (None: not tested). Shading scales a colour, so
+    its direction survives a change of orientation; parts have distinct hues, so this keeps identical
+    drawers from being matched to each other's slots."""
+    free_margin: float = 1.5
+    """Free space: a voxel centre must lie this many voxels in front of the measured depth."""
+    free_erosion: int = 1
+    """Free space is eroded by this many voxels (a voxel next to occupied / occluded space may hold a
+    surface the other state's cameras never saw, e.g. a nearly closed lid's underside)."""
+    free_min_views: int = 2
+    """Free space needs this many views seeing through the voxel centre."""
+    cost_supported: float = 0.0
+    """Cost of a moved voxel landing on observed surface."""
+    cost_neutral: float = 0.3
+    """Cost of a moved voxel landing in occluded / unobserved space."""
+    cost_clash: float | None = None
+    """Cost of a moved voxel landing on the other state's observed surface of another colour (the
+    camera saw something else there). None: as neutral. Off: at 1.0 the boundary voxels of correctly
+    moved parts, next to differently coloured surfaces, tipped box_flip and table_drawers."""
+    cost_static: float | None = 0.3
+    """Cost of a moved voxel landing on the other state's static surface (a voxel observed in both
+    states, which the static body already explains: a part there would coincide with the body, e.g.
+    a drawer slid onto the flat front of the carcass). None: as supported."""
+    cost_violating: float = 1.5
+    """Cost of a moved voxel landing in free space."""
+    coverage_bonus: float = 1.5
+    """Reward per other-state dynamic voxel newly covered by a part."""
+    min_gain: float = 0.5
+    """A part must improve the voxels it takes over by this much on average."""
+    min_moved_frac: float = 0.3
+    """... and this fraction of them must violate free space when left static."""
+    min_part_frac: float = 0.02
+    """... and cover at least this fraction of all canonical dynamic voxels (x relax)."""
+    min_coverage_frac: float = 0.02
+    """... and newly cover other-state dynamic voxels numbering at least this fraction of the voxels
+    it takes over: a part seen in one state is seen (somewhere) in the other; a motion that only hides
+    voxels in occluded space or on static surface explains nothing (slim drawers: ~0.05, spurious
+    splits: < 0.01)."""
+    min_part_voxels: int = 8
+    """... and at least this many voxels."""
+    merge_motion: float = 2.0
+    """Two hypotheses are one part when their motions differ by under this many voxels ..."""
+    merge_gap: float = 3.0
+    """... and their voxels are within this many voxels of each other."""
+    prismatic_below_deg: float = 10.0
+    """Rotation angles below this make the initial guess prismatic (seed's ε)."""
+    planar_aspect: float = 3.0
+    """PCA aspect ratio above which a component is planar (seed: 3)."""
+    icp: bool = True
+    """Refine every hypothesis with point-to-plane ICP (open3d)."""
+    icp_max_jump: float = 3.0
+    """ICP results moving the part by more than this many voxels (mean) from the search are dropped."""
+    icp_points: int = 1500
+    """Source points per cluster used by ICP (random subset, seeded)."""
+    split_min_frac: float = 0.1
+    """A further motion inside an already explained component must take over this fraction of it."""
