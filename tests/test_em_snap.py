@@ -113,3 +113,20 @@ def test_fit_on_axis_prismatic_distance():
     out = fit_on_axis(src[labels == 0], src_n[labels == 0], c2, est, np.array([0.0, -1.0, 0.0]), 1.5,
                       (0.05, 0.02, 0.01))
     assert abs(out.amount - 0.2) < 1e-3 and np.allclose(out.axis, [0, -1, 0])
+
+
+def test_orthogonal_triad_averages_the_faces():
+    from scipy.spatial.transform import Rotation
+
+    from gear.em.snap import orthogonal_triad
+
+    R = Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_matrix()
+    rng = np.random.default_rng(0)
+    n = np.concatenate([R.T, -R.T[:2]]) + rng.normal(0, 1e-3, (5, 3))  # five noisy faces of a rotated box
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    F = orthogonal_triad(n, np.array([5, 3, 2, 1, 1.0]))
+    err = np.degrees(np.arccos(np.clip(np.abs(np.sum(F * R.T, axis=1)), 0, 1)))
+    assert err.max() < 0.05 and np.allclose(F @ F.T, np.eye(3), atol=1e-9)
+    assert orthogonal_triad(n[:1], np.ones(1)) is None
+    tilted = np.stack([[0, 0, 1.0], [0, np.sin(0.5), np.cos(0.5)]])  # no perpendicular pair
+    assert orthogonal_triad(tilted, np.ones(2)) is None

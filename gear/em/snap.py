@@ -50,7 +50,8 @@ def static_frame(points: np.ndarray, spacing: float, max_planes: int = 8, min_fr
         normals.append(V[:, 0])
         records.append({"normal": np.round(V[:, 0], 6).tolist(), "points": len(inl)})
         rest = rest.select_by_index(inl, invert=True)
-    dirs = list(normals)
+    triad = orthogonal_triad(np.array(normals).reshape(-1, 3), np.array([r["points"] for r in records], float))
+    dirs = ([] if triad is None else list(triad)) + list(normals)
     for i in range(len(normals)):
         for j in range(i + 1, len(normals)):
             c = np.cross(normals[i], normals[j])
@@ -61,6 +62,35 @@ def static_frame(points: np.ndarray, spacing: float, max_planes: int = 8, min_fr
         if all(abs(float(d @ e)) < np.cos(np.radians(0.5)) for e in out):
             out.append(d)
     return np.array(out).reshape(-1, 3), records
+
+
+def orthogonal_triad(normals: np.ndarray, weights: np.ndarray, tol_deg: float = 5.0) -> np.ndarray | None:
+    """[3, 3] rows: the orthonormal frame that best fits plane normals [P, 3] (weights [P], e.g. inlier
+    counts) when the body has at least two perpendicular planes (a box-like body), else None.
+
+    Each normal within ``tol_deg`` of a frame axis votes for it; the frame is the weighted Kabsch fit of
+    the votes (twice, re-assigning), so every face of the body sharpens every axis."""
+    if len(normals) < 2:
+        return None
+    order = np.argsort(-weights)
+    e1 = normals[order[0]]
+    perp = [i for i in order[1:] if abs(float(normals[i] @ e1)) < np.sin(np.radians(tol_deg))]
+    if not perp:
+        return None
+    e2 = normals[perp[0]] - (normals[perp[0]] @ e1) * e1
+    e2 /= np.linalg.norm(e2)
+    F = np.stack([e1, e2, np.cross(e1, e2)])  # [3, 3] rows = axes
+    for _ in range(2):
+        cos = normals @ F.T  # [P, 3]
+        k = np.argmax(np.abs(cos), axis=1)
+        ok = np.abs(cos[np.arange(len(k)), k]) > np.cos(np.radians(tol_deg))
+        signed = normals * np.sign(cos[np.arange(len(k)), k])[:, None]
+        # Kabsch: rotation R with R @ F[k] ~ signed normals, weighted
+        H = ((F[k[ok]] * weights[ok, None]).T @ signed[ok])  # [3, 3]
+        U, _, Vt = np.linalg.svd(H)
+        R = Vt.T @ np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))]) @ U.T
+        F = F @ R.T
+    return F
 
 
 def nearest_direction(axis: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray | None, float]:
