@@ -24,13 +24,15 @@ from gear.em.joints import JointEstimate, joint_motion
 log = logging.getLogger(__name__)
 
 
-def static_frame(points: np.ndarray, spacing: float, max_planes: int = 8, min_frac: float = 0.03,
-                 seed: int = 0) -> tuple[np.ndarray, list[dict]]:
-    """Directions of the static body's frame from its observed points [N, 3].
+def static_frame(points: np.ndarray, spacing: float, normals: np.ndarray | None = None, max_planes: int = 8,
+                 min_frac: float = 0.03, seed: int = 0) -> tuple[np.ndarray, list[dict]]:
+    """Directions of the static body's frame from its observed points [N, 3] (normals [N, 3] optional).
 
     Planes are peeled off by RANSAC (inlier distance 2x the point ``spacing``), each with at least
-    ``min_frac`` of the points, and their normals refitted by PCA of the inliers. Returns (directions
-    [M, 3]: plane normals, then the edge directions (cross products) of nearly perpendicular pairs,
+    ``min_frac`` of the points, and their normals refitted by PCA of the inliers (of those whose own
+    normal agrees within 20°: the strip of a perpendicular face along the plane's edge would tilt it).
+    The frame is then fitted to all perpendicular faces at once (``orthogonal_triad``). Returns (directions
+    [M, 3]: the triad's axes, the plane normals, then the edge directions (cross products) of nearly perpendicular pairs,
     without repeats; plane records)."""
     import open3d as o3d
 
@@ -38,7 +40,8 @@ def static_frame(points: np.ndarray, spacing: float, max_planes: int = 8, min_fr
         return np.zeros((0, 3)), []
     o3d.utility.random.seed(seed)
     rest = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points, dtype=np.float64)))
-    normals, records = [], []
+    normals_in, keep = normals, np.arange(len(points))  # keep: input index of each point left in ``rest``
+    plane_n, records = [], []
     for _ in range(max_planes):
         if len(rest.points) < min_frac * len(points):
             break
@@ -46,15 +49,20 @@ def static_frame(points: np.ndarray, spacing: float, max_planes: int = 8, min_fr
         if len(inl) < min_frac * len(points):
             break
         P = np.asarray(rest.points)[inl]  # [n, 3]
-        _, V = np.linalg.eigh(np.cov((P - P.mean(0)).T))
-        normals.append(V[:, 0])
-        records.append({"normal": np.round(V[:, 0], 6).tolist(), "points": len(inl)})
+        n = _plane_normal(P)
+        if normals_in is not None:
+            agree = np.abs(normals_in[keep[inl]] @ n) > np.cos(np.radians(20.0))
+            if agree.sum() >= 10:
+                n = _plane_normal(P[agree])
+        plane_n.append(n)
+        records.append({"normal": np.round(n, 6).tolist(), "points": len(inl)})
         rest = rest.select_by_index(inl, invert=True)
-    triad = orthogonal_triad(np.array(normals).reshape(-1, 3), np.array([r["points"] for r in records], float))
-    dirs = ([] if triad is None else list(triad)) + list(normals)
-    for i in range(len(normals)):
-        for j in range(i + 1, len(normals)):
-            c = np.cross(normals[i], normals[j])
+        keep = np.delete(keep, inl)
+    triad = orthogonal_triad(np.array(plane_n).reshape(-1, 3), np.array([r["points"] for r in records], float))
+    dirs = ([] if triad is None else list(triad)) + list(plane_n)
+    for i in range(len(plane_n)):
+        for j in range(i + 1, len(plane_n)):
+            c = np.cross(plane_n[i], plane_n[j])
             if np.linalg.norm(c) > np.sin(np.radians(60.0)):
                 dirs.append(c / np.linalg.norm(c))
     out: list[np.ndarray] = []
@@ -62,6 +70,12 @@ def static_frame(points: np.ndarray, spacing: float, max_planes: int = 8, min_fr
         if all(abs(float(d @ e)) < np.cos(np.radians(0.5)) for e in out):
             out.append(d)
     return np.array(out).reshape(-1, 3), records
+
+
+def _plane_normal(P: np.ndarray) -> np.ndarray:
+    """Unit normal [3] of the least-squares plane through points P [n, 3]."""
+    _, V = np.linalg.eigh(np.cov((P - P.mean(0)).T))
+    return V[:, 0]
 
 
 def orthogonal_triad(normals: np.ndarray, weights: np.ndarray, tol_deg: float = 5.0) -> np.ndarray | None:
@@ -166,7 +180,7 @@ def snap_joints(src: np.ndarray, src_n: np.ndarray, src_l: np.ndarray, transform
     Returns (transforms, record)."""
     from gear.em.joints import extract_joint
 
-    dirs, planes = static_frame(src[src_l == 0], cloud.spacing)
+    dirs, planes = static_frame(src[src_l == 0], cloud.spacing, src_n[src_l == 0])
     rec: dict = {"frame_planes": planes, "frame_directions": len(dirs), "parts": []}
     out = np.array(transforms, dtype=np.float64)
     loss = heldout(out)
