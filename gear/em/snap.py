@@ -31,9 +31,9 @@ def static_frame(points: np.ndarray, spacing: float, normals: np.ndarray | None 
     Planes are peeled off by RANSAC (inlier distance 2x the point ``spacing``), each with at least
     ``min_frac`` of the points, and their normals refitted by PCA of the inliers (of those whose own
     normal agrees within 20°: the strip of a perpendicular face along the plane's edge would tilt it).
-    The frame is then fitted to all perpendicular faces at once (``orthogonal_triad``). Returns (directions
-    [M, 3]: the triad's axes, the plane normals, then the edge directions (cross products) of nearly perpendicular pairs,
-    without repeats; plane records)."""
+    The frame is then fitted to all perpendicular faces at once (``orthogonal_triad``). Returns
+    (directions [M, 3]: the triad's axes, the plane normals, then the edge directions (cross products)
+    of nearly perpendicular pairs, without repeats; plane records)."""
     import open3d as o3d
 
     if len(points) < 100:
