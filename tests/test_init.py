@@ -142,13 +142,8 @@ def test_coarse_init_defaults(name, tmp_path):
     assert set(ci.joint_types) == {"prismatic" if "drawer" in name else "revolute"}
 
 
-_FLUSH = pytest.param("drawers_flush", marks=pytest.mark.xfail(
-    strict=True, reason="known: one motion explaining two adjacent flush drawers half-way is accepted first "
-                        "(axes 35-50° off)"))
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["laptop", "washer", "fridge", "oven", "storage_multi", _FLUSH, "box_flip"])
+@pytest.mark.parametrize("name", ["laptop", "washer", "fridge", "oven", "storage_multi", "drawers_flush", "box_flip"])
 def test_coarse_init_every_object(name, tmp_path):
     ci = _check(name, tmp_path, res=None)
     if name == "box_flip":  # the half-turn is not read as a slide (marginal: the flip's and the slide's

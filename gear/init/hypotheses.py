@@ -140,7 +140,10 @@ def hypotheses(ctx: SearchContext, ci: int, search, full, raw: np.ndarray) -> li
             snap[:3, 3] = registration.translation_icp(pts, ctx.other.query, ctx.other.points, ctx.other.normals,
                                                        t0, 1.5 * v)
             variants.append((local_search(snap, score, v), sv + "+snap"))
-        variants = [(Tv, sv) for Tv, sv in variants if hinge_ok(ctx, Tv)]
+        # a small rotation is read as a prismatic joint, so it competes as the slide it will become
+        # (a few-degree tilt can lay two flush fronts at different depths onto one plane)
+        variants = [(Tv, sv) for Tv, sv in variants if hinge_ok(ctx, Tv)
+                    and not 0 < registration.rotation_angle(Tv[:3, :3]) < s.prismatic_below_deg]
         if not variants:
             continue
         Tv, sv = min(variants, key=lambda x: score(x[0]))
