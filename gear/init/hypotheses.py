@@ -119,31 +119,7 @@ def hypotheses(ctx: SearchContext, ci: int, search, full, raw: np.ndarray) -> li
 
     out = []
     for T, src in Ts:
-        T = revolute_projection(T, s.prismatic_below_deg)
-        variants = [(local_search(T, score, v), src + "+local")]
-        if s.icp:
-            Ti = registration.icp_refine(raw, ctx.target_pc, T, 1.5 * v)
-            # ICP is a local polish: a jump means a degenerate (sliding) fit, e.g. a drawer whose sides
-            # the other state never saw; keep the search result then
-            if registration.transform_distance(Ti, T, pts) <= s.icp_max_jump * v:
-                Ti = revolute_projection(Ti, s.prismatic_below_deg)
-                variants.append((local_search(Ti, score, v), src + "+icp+local"))
-        for Tv, sv in list(variants):  # the object's own axes are the likeliest joint axes: try them
-            Ta = snap_to_axes(Tv, ctx.axes, s.axis_snap_deg, pts.mean(0), s.prismatic_below_deg)
-            if Ta is not None:
-                variants.append((local_search(Ta, score, v), sv + "+axis"))
-        for Tv, sv in list(variants):
-            if not 0 < registration.rotation_angle(Tv[:3, :3]) < s.prismatic_below_deg:
-                continue
-            snap = np.eye(4)  # same mean displacement, no rotation, then translation-only ICP
-            t0 = (pts @ Tv[:3, :3].T + Tv[:3, 3] - pts).mean(0)
-            snap[:3, 3] = registration.translation_icp(pts, ctx.other.query, ctx.other.points, ctx.other.normals,
-                                                       t0, 1.5 * v)
-            variants.append((local_search(snap, score, v), sv + "+snap"))
-        # a small rotation is read as a prismatic joint, so it competes as the slide it will become
-        # (a few-degree tilt can lay two flush fronts at different depths onto one plane)
-        variants = [(Tv, sv) for Tv, sv in variants if hinge_ok(ctx, Tv)
-                    and not 0 < registration.rotation_angle(Tv[:3, :3]) < s.prismatic_below_deg]
+        variants = _variants(ctx, T, src, score, pts, raw)
         if not variants:
             continue
         Tv, sv = min(variants, key=lambda x: score(x[0]))
@@ -154,6 +130,37 @@ def hypotheses(ctx: SearchContext, ci: int, search, full, raw: np.ndarray) -> li
             covers = np.where(hit, -1, covers)
         out.append(scoring.Evaluation(ci, Tv, cost, covers, sv))
     return out
+
+
+def _variants(ctx: SearchContext, T, src: str, score, pts: np.ndarray, raw: np.ndarray) -> list:
+    """Polished versions (transform, source) of one search result ``T``: local search, ICP, snaps to the
+    object's axes and to pure translations; only 1-DoF joint motions that pass the hinge prior."""
+    s, v = ctx.settings, ctx.grid.size
+    T = revolute_projection(T, s.prismatic_below_deg)
+    variants = [(local_search(T, score, v), src + "+local")]
+    if s.icp:
+        Ti = registration.icp_refine(raw, ctx.target_pc, T, 1.5 * v)
+        # ICP is a local polish: a jump means a degenerate (sliding) fit, e.g. a drawer whose sides
+        # the other state never saw; keep the search result then
+        if registration.transform_distance(Ti, T, pts) <= s.icp_max_jump * v:
+            Ti = revolute_projection(Ti, s.prismatic_below_deg)
+            variants.append((local_search(Ti, score, v), src + "+icp+local"))
+    for Tv, sv in list(variants):  # the object's own axes are the likeliest joint axes: try them
+        Ta = snap_to_axes(Tv, ctx.axes, s.axis_snap_deg, pts.mean(0), s.prismatic_below_deg)
+        if Ta is not None:
+            variants.append((local_search(Ta, score, v), sv + "+axis"))
+    for Tv, sv in list(variants):
+        if not 0 < registration.rotation_angle(Tv[:3, :3]) < s.prismatic_below_deg:
+            continue
+        snap = np.eye(4)  # same mean displacement, no rotation, then translation-only ICP
+        t0 = (pts @ Tv[:3, :3].T + Tv[:3, 3] - pts).mean(0)
+        snap[:3, 3] = registration.translation_icp(pts, ctx.other.query, ctx.other.points, ctx.other.normals,
+                                                   t0, 1.5 * v)
+        variants.append((local_search(snap, score, v), sv + "+snap"))
+    # a small rotation is read as a prismatic joint, so it competes as the slide it will become
+    # (a few-degree tilt can lay two flush fronts at different depths onto one plane)
+    return [(Tv, sv) for Tv, sv in variants if hinge_ok(ctx, Tv)
+            and not 0 < registration.rotation_angle(Tv[:3, :3]) < s.prismatic_below_deg]
 
 
 def revolute_projection(T: np.ndarray, prismatic_below_deg: float) -> np.ndarray:
