@@ -3,6 +3,7 @@ oblique joint keeps its own axis, and the frame is read off the static body's pl
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from scipy.spatial import cKDTree
 
 from gear.em.icp import DepthCloud
@@ -10,7 +11,7 @@ from gear.em.snap import fit_on_axis, nearest_direction, snap_joints, static_fra
 from gear.em.joints import extract_joint
 from gear.init.planes import rotation_about_line
 
-SETTINGS = SimpleNamespace(axis_snap_deg=2.0, axis_snap_rmse_tol=0.25, axis_snap_inlier_tol=0.05,
+SETTINGS = SimpleNamespace(axis_snap_deg=15.0, axis_snap_rmse_tol=0.25, axis_snap_min_common=0.5,
                            axis_snap_loss_tol=0.05, icp_radii=(0.02, 0.01, 0.005), icp_iters=15,
                            prismatic_threshold_deg=10.0)
 
@@ -82,8 +83,9 @@ def test_drifted_axis_is_aligned_at_any_scale():
         assert abs(np.degrees(est.amount) - 60.0) < 0.05
 
 
-def test_oblique_joint_keeps_its_axis():
-    src, src_n, labels, cloud, T_true, axis = _scene(1.0, axis_tilt_deg=1.5)
+@pytest.mark.parametrize("tilt", [1.5, 8.0])
+def test_oblique_joint_keeps_its_axis(tilt):
+    src, src_n, labels, cloud, T_true, axis = _scene(1.0, axis_tilt_deg=tilt)
     T, rec = snap_joints(src, src_n, labels, np.stack([np.eye(4), T_true]), (None, "revolute"), cloud, 1.5,
                          SETTINGS, lambda Ts: 1.0)
     assert not rec["parts"][0]["accepted"], rec

@@ -249,10 +249,10 @@ def _snap_axes(app, logits, dqs, types, inp: EMInputs, means, normals, s: EMSett
 def _depth_explains(inp: EMInputs, means, normals, s: EMSettings):
     """callable(big, small, transforms [K+1, 4, 4], surfel labels [N]) -> bool: the bigger part's motion
     puts the smaller part's observed depth on the other state's depth as well as its own motion does
-    (RMS and inlier share within ``merge_rmse_tol`` / ``merge_inlier_tol``); None without depth."""
+    (``gear.em.snap.compare_fits`` within ``merge_rmse_tol`` / ``merge_min_common``); None without depth."""
     if inp.cloud_other is None:
         return None
-    from gear.em.snap import fit_residual
+    from gear.em.snap import compare_fits, fits_as_well
 
     # label every ICP source point by its surfel index, then by the surfel's current part
     src_p, src_n, surf = _icp_source(inp, means, normals, np.arange(len(means)), s)
@@ -262,9 +262,8 @@ def _depth_explains(inp: EMInputs, means, normals, s: EMSettings):
         sel = labels[surf] == small
         if sel.sum() < 10:
             return False
-        r_own, i_own = fit_residual(src_p[sel], src_n[sel], inp.cloud_other, T[small], radius)
-        r_big, i_big = fit_residual(src_p[sel], src_n[sel], inp.cloud_other, T[big], radius)
-        return r_big <= r_own * (1.0 + s.merge_rmse_tol) and i_big >= i_own * (1.0 - s.merge_inlier_tol)
+        fit = compare_fits(src_p[sel], src_n[sel], inp.cloud_other, T[small], T[big], radius)
+        return fits_as_well(fit, s.merge_rmse_tol, s.merge_min_common)
 
     return explains
 

@@ -87,16 +87,18 @@ class EMSettings:
     """Also evaluate the held-out loss (a selection checkpoint) after every E-step, not only M-steps."""
     test_views: int = 0
     """Held-out views per state used for model selection (0 = all)."""
-    axis_snap_deg: float = 2.0
+    axis_snap_deg: float = 15.0
     """After selection, a joint axis within this angle of the static body's frame (its plane normals and
     edges) is re-fitted with the axis fixed to that direction and kept if the data agree (0 = off; see
-    gear.em.snap)."""
+    gear.em.snap). Wide on purpose: a direction the depth does not constrain (a flush drawer's sideways
+    slide, kept at the coarse init's guess) takes the frame; one it does constrain must fit as well."""
     axis_snap_rmse_tol: float = 0.25
-    """... the aligned joint's point-to-plane RMS may be worse by this fraction (a free fit also fits the
-    noise: on washer the true, aligned axis has a 5% higher RMS; an axis 0.5° off the frame raises it
-    several-fold) ..."""
-    axis_snap_inlier_tol: float = 0.05
-    """... its inlier share may be lower by this fraction ..."""
+    """... the aligned joint's point-to-plane RMS over the points both fits match may be worse by this
+    fraction (a free fit also fits the noise: on washer the true, aligned axis has a 5% higher RMS; an
+    axis 0.5° off the frame raises it several-fold) ..."""
+    axis_snap_min_common: float = 0.5
+    """... when those common points are at least this share of the free fit's matched points (else the
+    aligned joint must match at least as many points, with an RMS within the same tolerance) ..."""
     axis_snap_loss_tol: float = 0.05
     """... and its held-out render loss by this fraction. The held-out loss also carries the surfaces one
     state never saw (box_flip's lid top is seen only when closed): there the aligned joint fits the depth
@@ -108,8 +110,9 @@ class EMSettings:
     merge_rmse_tol: float = 0.25
     """... or when the bigger part's motion puts the smaller one's observed depth on the other state's
     depth with an RMS at most this fraction worse than its own motion does ..."""
-    merge_inlier_tol: float = 0.05
-    """... and an inlier share at most this fraction lower (a symmetric piece spun by ICP)."""
+    merge_min_common: float = 0.5
+    """... over common matched points that are at least this share of its own motion's matches (a
+    symmetric piece spun by ICP to another motion that fits as well)."""
     min_part_surfels: int = 30
     """A movable part left with fewer canonical surfels is dropped (recorded as a degradation)."""
     sam_checkpoint: str = ""

@@ -125,14 +125,37 @@ def _on_axis(est: JointEstimate, d: np.ndarray, x: np.ndarray, basis: np.ndarray
     return dataclasses.replace(est, axis=d, amount=float(x[0]), origin=est.origin + x[1] * basis[0] + x[2] * basis[1])
 
 
-def fit_residual(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, radius: float) -> tuple[float, float]:
-    """(point-to-plane RMS, inlier fraction) of src [N, 3] moved by T against ``cloud`` within ``radius``,
-    over the points the motion puts on surfaces the cloud's cameras saw."""
-    keep = cloud.visible(src @ T[:3, :3].T + T[:3, 3], radius)
-    c = correspondences(src, src_n, cloud, T, radius, 0.5, keep)
-    if c is None:
-        return float("inf"), 0.0
-    return float(np.sqrt(np.mean(c[2] ** 2))), float(c[4].sum()) / max(len(src), 1)
+def compare_fits(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T_free: np.ndarray, T_aligned: np.ndarray,
+                 radius: float) -> dict:
+    """Both motions of src [N, 3] against ``cloud``, on the same footing: the point-to-plane RMS over the
+    points both put on observed surface (a motion that slides a part sideways can land more points on
+    some surface, so inlier counts alone reward it), and that common share of the free fit's inliers."""
+    masks, res = [], []
+    for T in (T_free, T_aligned):
+        keep = cloud.visible(src @ T[:3, :3].T + T[:3, 3], radius)
+        c = correspondences(src, src_n, cloud, T, radius, 0.5, keep)
+        r = np.full(len(src), np.nan)
+        if c is not None:
+            r[c[4]] = c[2]
+        masks.append(np.isfinite(r))
+        res.append(r)
+    both = masks[0] & masks[1]
+    rms = [float(np.sqrt(np.mean(r[both] ** 2))) if both.any() else float("inf") for r in res]
+    own = [float(np.sqrt(np.mean(r[m] ** 2))) if m.any() else float("inf") for r, m in zip(res, masks)]
+    return {"inliers_free": float(masks[0].mean()), "inliers_aligned": float(masks[1].mean()),
+            "rmse_free": own[0], "rmse_aligned": own[1],
+            "common_share": float(both.sum()) / max(int(masks[0].sum()), 1),
+            "rmse_common_free": rms[0], "rmse_common_aligned": rms[1]}
+
+
+def fits_as_well(fit: dict, rmse_tol: float, min_common: float) -> bool:
+    """The aligned motion fits as well as the free one: over the points both match (when they share
+    enough), or outright (at least as many matches, RMS within the tolerance)."""
+    same_points = (fit["common_share"] >= min_common
+                   and fit["rmse_common_aligned"] <= fit["rmse_common_free"] * (1.0 + rmse_tol))
+    dominates = (fit["inliers_aligned"] >= fit["inliers_free"]
+                 and fit["rmse_aligned"] <= fit["rmse_free"] * (1.0 + rmse_tol))
+    return same_points or dominates
 
 
 def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: JointEstimate, d: np.ndarray,
@@ -199,14 +222,12 @@ def snap_joints(src: np.ndarray, src_n: np.ndarray, src_l: np.ndarray, transform
             continue
         snapped = fit_on_axis(src[sel], src_n[sel], cloud, est, d, scale, s.icp_radii, s.icp_iters)
         T_snap = joint_motion(snapped)
-        rmse_free, inl_free = fit_residual(src[sel], src_n[sel], cloud, out[k], radius)
-        rmse_snap, inl_snap = fit_residual(src[sel], src_n[sel], cloud, T_snap, radius)
+        fit = compare_fits(src[sel], src_n[sel], cloud, out[k], T_snap, radius)
         trial = out.copy()
         trial[k] = T_snap
         loss_snap = heldout(trial)
-        entry.update(rmse_rel_free=rmse_free / scale, rmse_rel_aligned=rmse_snap / scale, inliers_free=inl_free,
-                     inliers_aligned=inl_snap, heldout_free=loss, heldout_aligned=loss_snap)
-        ok = (rmse_snap <= rmse_free * (1.0 + s.axis_snap_rmse_tol) and inl_snap >= inl_free * (1.0 - s.axis_snap_inlier_tol)
+        entry.update({**fit, "heldout_free": loss, "heldout_aligned": loss_snap})
+        ok = (fits_as_well(fit, s.axis_snap_rmse_tol, s.axis_snap_min_common)
               and loss_snap <= loss * (1.0 + s.axis_snap_loss_tol))
         if ok:
             out, loss = trial, loss_snap
