@@ -70,11 +70,17 @@ def merge_duplicates(means: np.ndarray, logits: torch.Tensor, dqs: torch.Tensor,
         if not pairs:
             return logits, dqs, types, angles, merges
         keep, drop = pairs[0]["a"], pairs[0]["b"]
-        merged = torch.logsumexp(torch.stack([logits[:, keep], logits[:, drop]]), dim=0)
-        logits = logits.clone()
-        logits[:, keep] = merged
-        cols = [k for k in range(logits.shape[1]) if k != drop]
-        logits, dqs = logits[:, cols].contiguous(), dqs[cols].contiguous()
-        types = tuple(types[k] for k in cols) if len(types) > max(cols) else types
-        angles = [angles[k] for k in cols] if len(angles) > max(cols) else angles
+        logits, dqs, types, angles = drop_part(logits, dqs, types, angles, drop, keep)
         merges.append({"kept": keep, "removed": drop, "gap_rel": pairs[0]["gap_rel"], "by": pairs[0]["by"]})
+
+
+def drop_part(logits: torch.Tensor, dqs: torch.Tensor, types: tuple, angles: list, drop: int, into: int):
+    """Remove part ``drop`` (>= 1); its surfels join part ``into`` (mask logit = log-sum-exp of both).
+    logits [N, K+1], dqs [K+1, 8] -> [N, K], [K, 8]; types / angles lose the entry when they have one."""
+    logits = logits.clone()
+    logits[:, into] = torch.logsumexp(torch.stack([logits[:, into], logits[:, drop]]), dim=0)
+    cols = [k for k in range(logits.shape[1]) if k != drop]
+    logits, dqs = logits[:, cols].contiguous(), dqs[cols].contiguous()
+    types = tuple(types[k] for k in cols) if len(types) > max(cols) else types
+    angles = [angles[k] for k in cols] if len(angles) > max(cols) else angles
+    return logits, dqs, types, angles

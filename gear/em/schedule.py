@@ -224,10 +224,17 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
         chosen["types"] = types
         angles = angles or chosen_angles
     sel = {"criterion": "held-out render loss (test views)", "checkpoints": checkpoints, "chosen": chosen["index"]}
-    dqs = project_motions(chosen["dqs"], chosen["types"])
+    dqs, logits, types = project_motions(chosen["dqs"], chosen["types"]), chosen["logits"], chosen["types"]
+    if s.min_part_support > 0 and inp.cloud_other is not None:
+        logits, dqs, types, angles, sel["pruned"] = _prune_unsupported(logits, dqs, types, angles, inp, means,
+                                                                        normals, s)
     if s.axis_snap_deg > 0 and inp.cloud_other is not None and inp.cloud_canonical is not None:
-        dqs, sel["axis_snap"] = _snap_axes(app, chosen["logits"], dqs, chosen["types"], inp, means, normals, s)
-    return EMOutput(chosen["logits"], dqs, chosen["types"], angles, sel, history)
+        dqs, sel["axis_snap"] = _snap_axes(app, logits, dqs, types, inp, means, normals, s)
+        if s.merge_tol > 0 and dqs.shape[0] > 2:  # parts aligned onto the same joint are one part
+            logits, dqs, types, angles, sel["merged_after_snap"] = merge_duplicates(
+                means, logits, dqs, types, angles, inp.scale, s.merge_tol, spacing * s.connect_radius,
+                _depth_explains(inp, means, normals, s))
+    return EMOutput(logits, dqs, types, angles, sel, history)
 
 
 def _snap_axes(app, logits, dqs, types, inp: EMInputs, means, normals, s: EMSettings):
@@ -244,6 +251,33 @@ def _snap_axes(app, logits, dqs, types, inp: EMInputs, means, normals, s: EMSett
     T, rec = snap_joints(src_p, src_n, src_l, dq_to_matrix(dqs.double()).numpy(), types, inp.cloud_other,
                          inp.scale, s, heldout)
     return project_motions(dq_from_matrix(torch.from_numpy(T)).to(dqs.dtype), types), rec
+
+
+def _prune_unsupported(logits, dqs, types, angles, inp: EMInputs, means, normals, s: EMSettings):
+    """Drop every movable part whose own motion puts under ``min_part_support`` of the canonical depth
+    points on the other state's observed surface: nothing shows that it moved (its surfels become static).
+    Returns (logits, dqs, types, angles, records)."""
+    from gear.em.icp import correspondences
+    from gear.em.merge import drop_part
+
+    src_p, src_n, surf = _icp_source(inp, means, normals, np.arange(len(means)), s)
+    cloud = inp.cloud_other
+    radius = max(min(s.icp_radii) * inp.scale, 3.0 * cloud.spacing)
+    T = dq_to_matrix(dqs.double()).numpy()
+    labels = logits.argmax(1).numpy()[surf]
+    records = []
+    for k in range(T.shape[0] - 1, 0, -1):  # from the last, so earlier indices stay valid
+        sel = labels == k
+        moved = src_p[sel] @ T[k, :3, :3].T + T[k, :3, 3]
+        c = correspondences(src_p[sel], src_n[sel], cloud, T[k], radius, 0.5, cloud.visible(moved, radius))
+        share = (0 if c is None else int(c[4].sum())) / max(len(src_p), 1)
+        # the last movable part stays: the coarse init saw motion, and no part at all is no answer
+        rec = {"part": k, "matched_share": round(share, 6), "dropped": share < s.min_part_support and dqs.shape[0] > 2}
+        records.append(rec)
+        if rec["dropped"]:
+            log.warning("EM: movable part %d dropped: its motion matches %.4f%% of the depth points", k, 100 * share)
+            logits, dqs, types, angles = drop_part(logits, dqs, types, angles, k, 0)
+    return logits, dqs, types, angles, records[::-1]
 
 
 def _depth_explains(inp: EMInputs, means, normals, s: EMSettings):

@@ -113,6 +113,10 @@ class EMSettings:
     merge_min_common: float = 0.5
     """... over common matched points that are at least this share of its own motion's matches (a
     symmetric piece spun by ICP to another motion that fits as well)."""
+    min_part_support: float = 0.002
+    """A movable part of the selected iterate whose motion puts fewer than this share of all canonical
+    depth points on the other state's observed surface is dropped (its surfels become static): a
+    78-surfel sliver of table_drawers matched 0.03% of them, its smallest real drawer 1.2%."""
     min_part_surfels: int = 30
     """A movable part left with fewer canonical surfels is dropped (recorded as a degradation)."""
     sam_checkpoint: str = ""
