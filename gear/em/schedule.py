@@ -153,7 +153,6 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
     types: tuple = (None,) * k1
     init_types = inp.init_types
     angles: list = []
-    out = EMOutput(logits.clone(), dqs.clone(), types, angles)
     best = (float("inf"), None)
     checkpoints, history = [], []
     for kind, start, length in _phases(s):
@@ -195,14 +194,7 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
                 if merges:
                     k1 = dqs.shape[0]
                     rec["merged"] = merges
-                    for m in merges if init_types is not None else ():  # ICP mode before classification
-                        init_types = tuple(t for k, t in enumerate(init_types) if k != m["removed"])
-                    # fewer parts explain the views as well: earlier iterates with the duplicates are not
-                    # candidates any more (Occam), selection restarts from here
-                    best = (float("inf"), None)
-                    for c in checkpoints:
-                        c["superseded_by_merge"] = True
-                    log.info("EM merged parts that move alike: %s", merges)
+                    init_types, best = _after_merge(merges, init_types, checkpoints)
         else:
             dqs, hist = _run_joint(app, logits, dqs, types, train, length, boost, neighbors, inp.scale, s, gen)
         for it in range(start, start + length):
@@ -224,17 +216,40 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
         chosen["types"] = types
         angles = angles or chosen_angles
     sel = {"criterion": "held-out render loss (test views)", "checkpoints": checkpoints, "chosen": chosen["index"]}
+    logits, dqs, types, angles = _select_parts(app, chosen, angles, inp, means, normals, spacing, s, sel)
+    return EMOutput(logits, dqs, types, angles, sel, history)
+
+
+def _after_merge(merges: list, init_types, checkpoints: list):
+    """Bookkeeping after parts were merged during the EM: the coarse init's types follow the kept parts,
+    and earlier iterates (with the duplicates) leave the selection (Occam: fewer parts explain the views
+    as well). Returns (init_types, reset best)."""
+    for m in merges if init_types is not None else ():
+        init_types = tuple(t for k, t in enumerate(init_types) if k != m["removed"])
+    for c in checkpoints:
+        c["superseded_by_merge"] = True
+    log.info("EM merged parts that move alike: %s", merges)
+    return init_types, (float("inf"), None)
+
+
+def _select_parts(app, chosen: dict, angles: list, inp: EMInputs, means, normals, spacing: float, s: EMSettings,
+                  sel: dict):
+    """Model selection on the chosen iterate, recorded in ``sel``: drop parts the depth does not support,
+    align axes with the static frame where the data agree, merge parts that then share a joint.
+    Returns (logits, dqs, types, angles)."""
     dqs, logits, types = project_motions(chosen["dqs"], chosen["types"]), chosen["logits"], chosen["types"]
-    if s.min_part_support > 0 and inp.cloud_other is not None:
+    if inp.cloud_other is None:
+        return logits, dqs, types, angles
+    if s.min_part_support > 0:
         logits, dqs, types, angles, sel["pruned"] = _prune_unsupported(logits, dqs, types, angles, inp, means,
                                                                         normals, s)
-    if s.axis_snap_deg > 0 and inp.cloud_other is not None and inp.cloud_canonical is not None:
+    if s.axis_snap_deg > 0 and inp.cloud_canonical is not None:
         dqs, sel["axis_snap"] = _snap_axes(app, logits, dqs, types, inp, means, normals, s)
         if s.merge_tol > 0 and dqs.shape[0] > 2:  # parts aligned onto the same joint are one part
             logits, dqs, types, angles, sel["merged_after_snap"] = merge_duplicates(
                 means, logits, dqs, types, angles, inp.scale, s.merge_tol, spacing * s.connect_radius,
                 _depth_explains(inp, means, normals, s))
-    return EMOutput(logits, dqs, types, angles, sel, history)
+    return logits, dqs, types, angles
 
 
 def _snap_axes(app, logits, dqs, types, inp: EMInputs, means, normals, s: EMSettings):
