@@ -111,12 +111,33 @@ def surfel_normals_np(g) -> np.ndarray:
 
 
 def init_stage(scene, g: list, num_parts: int | None, init_settings):
-    """Coarse init on the two states' surfels (free space from the train views)."""
+    """Coarse init on the two states' fused depth (or surfels, ``init_settings.points``); free space from
+    the train views. Labels are returned per canonical surfel either way."""
     from gear.init import coarse_init
 
-    return coarse_init(g[0], g[1], num_parts, init_settings, views0=scene.states[0].train,
-                       views1=scene.states[1].train, normals0=surfel_normals_np(g[0]), normals1=surfel_normals_np(g[1]),
-                       colors0=g[0].colors.detach().numpy(), colors1=g[1].colors.detach().numpy())
+    if init_settings.points == "surfels":
+        clouds = [(x, surfel_normals_np(x), x.colors.detach().numpy()) for x in g]
+    elif init_settings.points == "depth":
+        from gear.recon.init_from_depth import depth_points, fuse, object_diagonal
+
+        clouds = []
+        for st in scene.states:
+            dp = depth_points(st.train)
+            f = fuse(dp, init_settings.depth_voxel_frac * object_diagonal(dp.points))
+            clouds.append((f.points, f.normals, f.colors))
+    else:
+        raise ValueError(f"init.points must be 'depth' or 'surfels', got {init_settings.points!r}")
+    init = coarse_init(clouds[0][0], clouds[1][0], num_parts, init_settings, views0=scene.states[0].train,
+                       views1=scene.states[1].train, normals0=clouds[0][1], normals1=clouds[1][1],
+                       colors0=clouds[0][2], colors1=clouds[1][2])
+    init.evidence["input"] = init_settings.points
+    if init_settings.points == "surfels":
+        return init
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(clouds[init.canonical][0], dtype=np.float64)
+    _, idx = cKDTree(pts).query(g[init.canonical].means.detach().double().numpy())
+    return dataclasses.replace(init, labels=np.asarray(init.labels)[idx])  # [N_surfels] part per surfel
 
 
 def em_stage(scene, g: list, init, s: EMSettings, degraded: list, say):

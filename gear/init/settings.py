@@ -8,6 +8,13 @@ from dataclasses import dataclass
 class InitSettings:
     """Coarse-init settings (preset table ``[init]``). Lengths are relative to the voxel or object."""
 
+    points: str = "depth"
+    """What the pipeline (gear.reconstruct) feeds coarse_init: 'depth' = each state's back-projected train
+    depth, fused (the measurement; labels go to the canonical surfels by nearest point), or 'surfels' =
+    the fitted surfel centres. On surfels, fridge came out with 3 parts and storage_multi's top drawer
+    was lost; on depth all 10 procedural objects are right at full resolution."""
+    depth_voxel_frac: float = 0.004
+    """... with points = 'depth': fusion voxel, fraction of the bounding diagonal."""
     voxel_frac: float = 0.01
     """Voxel edge as a fraction of the object's bounding diagonal (the seed's 0.1 / 0.01 of its unit
     scale are ~4% / ~0.4% of a diagonal). 1% keeps slim drawer fronts (~8% of the diagonal) dynamic
