@@ -15,7 +15,7 @@ import torch
 
 from gear.em.blend import blended_motion, knn_loss, move, render_view, view_loss
 from gear.em.data import ViewSet
-from gear.em.icp import DepthCloud, point_residuals
+from gear.em.icp import DepthCloud, match_radius, point_residuals
 from gear.em.regions import aggregate_regions, mask_cross_entropy
 from gear.em.settings import EMSettings
 
@@ -78,7 +78,7 @@ def geometric_relabel(means: np.ndarray, labels: np.ndarray, transforms: np.ndar
     """Hard labels [N] moved to the part whose motion (transforms [K+1, 4, 4]) brings a surfel (means
     [N, 3]) closest to the other state's depth, when that part is within ``geometric_radius`` and beats
     the current part by ``geometric_margin`` (both relative to ``scale``). Returns (labels, changed)."""
-    radius = max(s.geometric_radius * scale, 3.0 * cloud.spacing)  # never below the data's resolution
+    radius = match_radius(cloud, s.geometric_radius, scale)  # never below the data's resolution
     margin = max(s.geometric_margin * scale, 0.5 * cloud.spacing)
     res = point_residuals(means, transforms, cloud, radius)  # [N, K+1]
     best = res.argmin(axis=1)

@@ -129,6 +129,24 @@ def correspondences(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np
     return p, nq, r, w, ok
 
 
+def match_radius(cloud: DepthCloud, rel: float, scale: float) -> float:
+    """A correspondence radius of ``rel`` x ``scale`` (the object's bounding diagonal), never below 3x the
+    cloud's point spacing (the data's resolution)."""
+    return max(rel * scale, 3.0 * cloud.spacing)
+
+
+def matched_residuals(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, radius: float,
+                      min_normal_dot: float = 0.5) -> np.ndarray:
+    """[N] signed point-to-plane residual of each src point moved by T, NaN where it has no
+    correspondence (not on a surface the cloud's cameras saw, nothing within ``radius``, normals disagree)."""
+    keep = cloud.visible(src @ T[:3, :3].T + T[:3, 3], radius)
+    c = correspondences(src, src_n, cloud, T, radius, min_normal_dot, keep)
+    r = np.full(len(src), np.nan)
+    if c is not None:
+        r[c[4]] = c[2]
+    return r
+
+
 def _step(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, radius: float,
           translation_only: bool, min_normal_dot: float, keep: np.ndarray, degenerate: float = 0.0):
     """One Gauss-Newton point-to-plane update over source points ``keep`` [N] bool; returns
@@ -163,9 +181,8 @@ def icp_refine(src: np.ndarray, src_normals: np.ndarray, cloud: DepthCloud, T0: 
     rotation of T0 is kept (prismatic parts)."""
     T = np.asarray(T0, dtype=np.float64).copy()
     r, n_in = np.zeros(0), 0
-    floor = 3.0 * cloud.spacing
     for rad in radii:
-        radius = max(rad * scale, floor)
+        radius = match_radius(cloud, rad, scale)
         # only points that the current motion puts on a surface the other state's cameras saw
         keep = cloud.visible(src @ T[:3, :3].T + T[:3, 3], radius)
         for _ in range(iters_per_radius):

@@ -152,6 +152,7 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
         normals = orient_normals(means, normals, inp.cloud_canonical)
     types: tuple = (None,) * k1
     init_types = inp.init_types
+    src = _icp_source(inp, means, normals, s)  # the ICP / depth-test points, fixed for the whole run
     angles: list = []
     best = (float("inf"), None)
     checkpoints, history = [], []
@@ -179,10 +180,9 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
                     logits = logits_from_labels(torch.from_numpy(new).long(), k1, s.logit_init)
         elif kind == "M":
             if s.icp_warm_start and inp.cloud_other is not None:
-                src_p, src_n, src_l = _icp_source(inp, means, normals, labels.numpy(), s)
                 icp_types = types if angles or init_types is None else init_types
-                dqs, icp_info = icp_warm_start(src_p, src_n, src_l, dqs.double(), icp_types, inp.cloud_other,
-                                               inp.scale, s)
+                dqs, icp_info = icp_warm_start(src[0], src[1], labels.numpy()[src[2]], dqs.double(), icp_types,
+                                               inp.cloud_other, inp.scale, s)
                 dqs = dqs.float()
                 rec["icp"] = icp_info
                 best = _checkpoint(app, logits, dqs, types, inp, s, checkpoints, best, start, "icp")
@@ -190,7 +190,7 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
             if s.merge_tol > 0 and dqs.shape[0] > 2:
                 logits, dqs, types, angles, merges = merge_duplicates(
                     means, logits, dqs, types, angles, inp.scale, s.merge_tol, spacing * s.connect_radius,
-                    _depth_explains(inp, means, normals, s))
+                    _depth_explains(inp, src, s))
                 if merges:
                     k1 = dqs.shape[0]
                     rec["merged"] = merges
@@ -216,7 +216,7 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
         chosen["types"] = types
         angles = angles or chosen_angles
     sel = {"criterion": "held-out render loss (test views)", "checkpoints": checkpoints, "chosen": chosen["index"]}
-    logits, dqs, types, angles = _select_parts(app, chosen, angles, inp, means, normals, spacing, s, sel)
+    logits, dqs, types, angles = _select_parts(app, chosen, angles, inp, src, means, spacing, s, sel)
     return EMOutput(logits, dqs, types, angles, sel, history)
 
 
@@ -232,8 +232,8 @@ def _after_merge(merges: list, init_types, checkpoints: list):
     return init_types, (float("inf"), None)
 
 
-def _select_parts(app, chosen: dict, angles: list, inp: EMInputs, means, normals, spacing: float, s: EMSettings,
-                  sel: dict):
+def _select_parts(app, chosen: dict, angles: list, inp: EMInputs, src: tuple, means, spacing: float,
+                  s: EMSettings, sel: dict):
     """Model selection on the chosen iterate, recorded in ``sel``: drop parts the depth does not support,
     align axes with the static frame where the data agree, merge parts that then share a joint.
     Returns (logits, dqs, types, angles)."""
@@ -241,51 +241,48 @@ def _select_parts(app, chosen: dict, angles: list, inp: EMInputs, means, normals
     if inp.cloud_other is None:
         return logits, dqs, types, angles
     if s.min_part_support > 0:
-        logits, dqs, types, angles, sel["pruned"] = _prune_unsupported(logits, dqs, types, angles, inp, means,
-                                                                        normals, s)
+        logits, dqs, types, angles, sel["pruned"] = _prune_unsupported(logits, dqs, types, angles, inp, src, s)
     if s.axis_snap_deg > 0 and inp.cloud_canonical is not None:
-        dqs, sel["axis_snap"] = _snap_axes(app, logits, dqs, types, inp, means, normals, s)
+        dqs, sel["axis_snap"] = _snap_axes(app, logits, dqs, types, inp, src, s)
         if s.merge_tol > 0 and dqs.shape[0] > 2:  # parts aligned onto the same joint are one part
             logits, dqs, types, angles, sel["merged_after_snap"] = merge_duplicates(
                 means, logits, dqs, types, angles, inp.scale, s.merge_tol, spacing * s.connect_radius,
-                _depth_explains(inp, means, normals, s))
+                _depth_explains(inp, src, s))
     return logits, dqs, types, angles
 
 
-def _snap_axes(app, logits, dqs, types, inp: EMInputs, means, normals, s: EMSettings):
+def _snap_axes(app, logits, dqs, types, inp: EMInputs, src: tuple, s: EMSettings):
     """gear.em.snap on the selected iterate: axes aligned with the static frame where the data agree."""
     from gear.em.snap import snap_joints
 
     labels = logits.argmax(1)
-    src_p, src_n, src_l = _icp_source(inp, means, normals, labels.numpy(), s)
 
     def heldout(T: np.ndarray) -> float:
         q = dq_from_matrix(torch.from_numpy(T)).to(dqs.dtype)
         return heldout_loss(app.surfels(), labels, q, inp.test, include_state0=s.train_surfels)
 
-    T, rec = snap_joints(src_p, src_n, src_l, dq_to_matrix(dqs.double()).numpy(), types, inp.cloud_other,
-                         inp.scale, s, heldout)
+    T, rec = snap_joints(src[0], src[1], labels.numpy()[src[2]], dq_to_matrix(dqs.double()).numpy(), types,
+                         inp.cloud_other, inp.scale, s, heldout)
     return project_motions(dq_from_matrix(torch.from_numpy(T)).to(dqs.dtype), types), rec
 
 
-def _prune_unsupported(logits, dqs, types, angles, inp: EMInputs, means, normals, s: EMSettings):
+def _prune_unsupported(logits, dqs, types, angles, inp: EMInputs, src: tuple, s: EMSettings):
     """Drop every movable part whose own motion puts under ``min_part_support`` of the canonical depth
     points on the other state's observed surface: nothing shows that it moved (its surfels become static).
     Returns (logits, dqs, types, angles, records)."""
-    from gear.em.icp import correspondences
+    from gear.em.icp import match_radius, matched_residuals
     from gear.em.merge import drop_part
 
-    src_p, src_n, surf = _icp_source(inp, means, normals, np.arange(len(means)), s)
+    src_p, src_n, surf = src
     cloud = inp.cloud_other
-    radius = max(min(s.icp_radii) * inp.scale, 3.0 * cloud.spacing)
+    radius = match_radius(cloud, min(s.icp_radii), inp.scale)
     T = dq_to_matrix(dqs.double()).numpy()
     labels = logits.argmax(1).numpy()[surf]
     records = []
     for k in range(T.shape[0] - 1, 0, -1):  # from the last, so earlier indices stay valid
         sel = labels == k
-        moved = src_p[sel] @ T[k, :3, :3].T + T[k, :3, 3]
-        c = correspondences(src_p[sel], src_n[sel], cloud, T[k], radius, 0.5, cloud.visible(moved, radius))
-        share = (0 if c is None else int(c[4].sum())) / max(len(src_p), 1)
+        matched = np.isfinite(matched_residuals(src_p[sel], src_n[sel], cloud, T[k], radius))
+        share = int(matched.sum()) / max(len(src_p), 1)
         # the last movable part stays: the coarse init saw motion, and no part at all is no answer
         rec = {"part": k, "matched_share": round(share, 6), "dropped": share < s.min_part_support and dqs.shape[0] > 2}
         records.append(rec)
@@ -295,17 +292,17 @@ def _prune_unsupported(logits, dqs, types, angles, inp: EMInputs, means, normals
     return logits, dqs, types, angles, records[::-1]
 
 
-def _depth_explains(inp: EMInputs, means, normals, s: EMSettings):
+def _depth_explains(inp: EMInputs, src: tuple, s: EMSettings):
     """callable(big, small, transforms [K+1, 4, 4], surfel labels [N]) -> bool: the bigger part's motion
     puts the smaller part's observed depth on the other state's depth as well as its own motion does
     (``gear.em.snap.compare_fits`` within ``merge_rmse_tol`` / ``merge_min_common``); None without depth."""
     if inp.cloud_other is None:
         return None
+    from gear.em.icp import match_radius
     from gear.em.snap import compare_fits, fits_as_well
 
-    # label every ICP source point by its surfel index, then by the surfel's current part
-    src_p, src_n, surf = _icp_source(inp, means, normals, np.arange(len(means)), s)
-    radius = max(min(s.icp_radii) * inp.scale, 3.0 * inp.cloud_other.spacing)
+    src_p, src_n, surf = src
+    radius = match_radius(inp.cloud_other, min(s.icp_radii), inp.scale)
 
     def explains(big, small, T, labels) -> bool:
         sel = labels[surf] == small
@@ -317,19 +314,20 @@ def _depth_explains(inp: EMInputs, means, normals, s: EMSettings):
     return explains
 
 
-def _icp_source(inp: EMInputs, means, normals, labels, s: EMSettings):
-    """ICP source points: the canonical state's observed depth labelled by the nearest surfel (the
-    measurement, not the fitted surfels), or the surfels themselves."""
+def _icp_source(inp: EMInputs, means, normals, s: EMSettings):
+    """ICP source (points [M, 3], normals [M, 3], index of the nearest surfel [M]): the canonical state's
+    observed depth (the measurement, not the fitted surfels), or the surfels themselves. A point's part
+    is its surfel's: ``labels[index]``."""
     c = inp.cloud_canonical
     if not s.icp_from_depth or c is None:
-        return means, normals, labels
+        return means, normals, np.arange(len(means))
     from scipy.spatial import cKDTree
 
     d, idx = cKDTree(means).query(c.points)
     near = np.nonzero(d < 3.0 * max(c.spacing, 1e-12) + float(np.median(d)))[0]
     if len(near) > s.icp_max_points:  # evenly strided subset, deterministic
         near = near[np.linspace(0, len(near) - 1, s.icp_max_points).astype(np.int64)]
-    return c.points[near], c.normals[near], labels[idx[near]]
+    return c.points[near], c.normals[near], idx[near]
 
 
 def _checkpoint(app, logits, dqs, types, inp: EMInputs, s: EMSettings, checkpoints: list, best, it: int, tag: str):

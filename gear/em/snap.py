@@ -18,7 +18,7 @@ import logging
 
 import numpy as np
 
-from gear.em.icp import DepthCloud, correspondences
+from gear.em.icp import DepthCloud, correspondences, match_radius, matched_residuals
 from gear.em.joints import JointEstimate, joint_motion
 
 log = logging.getLogger(__name__)
@@ -130,15 +130,8 @@ def compare_fits(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T_free: 
     """Both motions of src [N, 3] against ``cloud``, on the same footing: the point-to-plane RMS over the
     points both put on observed surface (a motion that slides a part sideways can land more points on
     some surface, so inlier counts alone reward it), and that common share of the free fit's inliers."""
-    masks, res = [], []
-    for T in (T_free, T_aligned):
-        keep = cloud.visible(src @ T[:3, :3].T + T[:3, 3], radius)
-        c = correspondences(src, src_n, cloud, T, radius, 0.5, keep)
-        r = np.full(len(src), np.nan)
-        if c is not None:
-            r[c[4]] = c[2]
-        masks.append(np.isfinite(r))
-        res.append(r)
+    res = [matched_residuals(src, src_n, cloud, T, radius) for T in (T_free, T_aligned)]  # [N] each
+    masks = [np.isfinite(r) for r in res]
     both = masks[0] & masks[1]
     rms = [float(np.sqrt(np.mean(r[both] ** 2))) if both.any() else float("inf") for r in res]
     own = [float(np.sqrt(np.mean(r[m] ** 2))) if m.any() else float("inf") for r, m in zip(res, masks)]
@@ -161,7 +154,7 @@ def fits_as_well(fit: dict, rmse_tol: float, min_common: float) -> bool:
 def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: JointEstimate, d: np.ndarray,
                 scale: float, radii: tuple[float, ...], iters: int = 15) -> JointEstimate:
     """Gauss-Newton point-to-plane ICP of the joint's free parameters with its axis fixed to ``d`` [3].
-    Radii are relative to ``scale``, never below 3x the cloud's spacing (as in ``icp_refine``)."""
+    Radii are relative to ``scale`` (``gear.em.icp.match_radius``)."""
     d = d / np.linalg.norm(d)
     u = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
     u /= np.linalg.norm(u)
@@ -169,7 +162,7 @@ def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: Join
     x = np.array([est.amount] if est.type == "prismatic" else [est.amount, 0.0, 0.0])
     steps = np.array([1e-6 * scale] if est.type == "prismatic" else [1e-6, 1e-6 * scale, 1e-6 * scale])
     for rad in radii:
-        radius = max(rad * scale, 3.0 * cloud.spacing)
+        radius = match_radius(cloud, rad, scale)
         T = joint_motion(_on_axis(est, d, x, basis))
         keep = cloud.visible(src @ T[:3, :3].T + T[:3, 3], radius)
         for _ in range(iters):
@@ -208,7 +201,7 @@ def snap_joints(src: np.ndarray, src_n: np.ndarray, src_l: np.ndarray, transform
     out = np.array(transforms, dtype=np.float64)
     loss = heldout(out)
     rec["heldout_loss_before"] = loss
-    radius = max(min(s.icp_radii) * scale, 3.0 * cloud.spacing)
+    radius = match_radius(cloud, min(s.icp_radii), scale)
     for k in range(1, len(out)):
         sel = src_l == k
         if types[k] is None or sel.sum() < 10:
