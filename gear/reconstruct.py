@@ -118,13 +118,10 @@ def init_stage(scene, g: list, num_parts: int | None, init_settings):
     if init_settings.points == "surfels":
         clouds = [(x, surfel_normals_np(x), x.colors.detach().numpy()) for x in g]
     elif init_settings.points == "depth":
-        from gear.recon.init_from_depth import depth_points, fuse, object_diagonal
+        from gear.recon.init_from_depth import fused_depth
 
-        clouds = []
-        for st in scene.states:
-            dp = depth_points(st.train)
-            f = fuse(dp, init_settings.depth_voxel_frac * object_diagonal(dp.points))
-            clouds.append((f.points, f.normals, f.colors))
+        fused = [fused_depth(st.train, init_settings.depth_voxel_frac) for st in scene.states]
+        clouds = [(f.points, f.normals, f.colors) for f in fused]
     else:
         raise ValueError(f"init.points must be 'depth' or 'surfels', got {init_settings.points!r}")
     init = coarse_init(clouds[0][0], clouds[1][0], num_parts, init_settings, views0=scene.states[0].train,

@@ -81,17 +81,15 @@ def _synth_points(name, tmp_path, res=96, views=24):
     """Synthesize ``name`` at low resolution (``res=None``: the synth defaults, full resolution);
     return (scene, [DepthPoints per state], gt)."""
     from gear.io import load_gt, load_scene
-    from gear.recon.init_from_depth import depth_points, fuse, object_diagonal
+    from gear.recon.init_from_depth import fused_depth
     from sim_checks.synth import SynthSettings, synthesize
 
     out = str(tmp_path / name)
     # res=None: exactly the synth defaults (test views included: they change the train camera draw)
     synthesize(name, out, SynthSettings() if res is None else SynthSettings(views=views, test_views=0, res=res))
     scene = load_scene(out, load_test=False)
-    pts = []
-    for st in scene.states:
-        dp = depth_points(st.train)
-        pts.append(fuse(dp, 0.004 * object_diagonal(dp.points)))
+    # the points the pipeline gives the coarse init (gear.reconstruct.init_stage, init.points = 'depth')
+    pts = [fused_depth(st.train, InitSettings().depth_voxel_frac) for st in scene.states]
     return scene, pts, load_gt(out)
 
 

@@ -89,6 +89,12 @@ def fuse(dp: DepthPoints, voxel: float) -> DepthPoints:
     return DepthPoints(mean(dp.points), n, mean(dp.colors), mean(dp.footprint))
 
 
+def fused_depth(views, voxel_frac: float) -> DepthPoints:
+    """Back-projected depth of ``views`` fused on a voxel of ``voxel_frac`` x the points' bounding diagonal."""
+    dp = depth_points(views)
+    return fuse(dp, voxel_frac * object_diagonal(dp.points))
+
+
 def object_diagonal(points: np.ndarray) -> float:
     """Bounding diagonal robust to a few stray points (0.1 / 99.9 percentiles)."""
     lo, hi = np.percentile(points, 0.1, axis=0), np.percentile(points, 99.9, axis=0)
