@@ -195,8 +195,9 @@ def joints_stage(scene, g: list, init, em, prep, s: EMSettings, degraded: list):
     return joints, parts, evidence
 
 
-def mesh_stage(scene, g: list, init, prep, parts: list, s: MeshSettings, degraded: list):
-    """TSDF meshes of every part in both states; returns (meshes {(part, state): trimesh}, parts)."""
+def mesh_stage(scene, g: list, init, prep, parts: list, joints: list, s: MeshSettings, degraded: list):
+    """TSDF meshes of every part in both states, prismatic parts completed into hidden space; returns
+    (meshes {(part, state): trimesh}, parts, completion records)."""
     from gear.io.result import PartResult, mesh_relpath
     from gear.mesh.tsdf import part_meshes
 
@@ -212,6 +213,7 @@ def mesh_stage(scene, g: list, init, prep, parts: list, s: MeshSettings, degrade
     fused, notes = part_meshes(g[c].detach(), labels, transforms, cams(scene.states[c]), cams(scene.states[1 - c]),
                                prep.scale, s)
     degraded += notes
+    completion = complete_stage(scene, g, init, labels, transforms, joints, fused, prep.scale, s) if s.complete_prismatic else {}
     names = (scene.states[c].name, scene.states[1 - c].name)
     meshes, out_parts = {}, []
     for p in parts:
@@ -221,7 +223,31 @@ def mesh_stage(scene, g: list, init, prep, parts: list, s: MeshSettings, degrade
                 meshes[(p.index, state)] = mesh
                 rel[state] = mesh_relpath(p.index, state)
         out_parts.append(PartResult(p.index, p.name, p.num_surfels, rel))
-    return meshes, out_parts
+    return meshes, out_parts, completion
+
+
+def complete_stage(scene, g: list, init, labels: np.ndarray, transforms: np.ndarray, joints: list, fused: dict,
+                   scale: float, s: MeshSettings) -> dict:
+    """Sweep-complete every prismatic part's mesh into hidden space (gear.mesh.complete), in place in
+    ``fused`` {part: (canonical mesh, other mesh)}; returns {part name: sweep record}."""
+    from gear.mesh.complete import DepthViews, complete_prismatic
+
+    c = init.canonical
+    views = tuple(DepthViews.from_views(st.train.cameras, st.train.depth, st.train.alpha)
+                  for st in (scene.states[c], scene.states[1 - c]))
+    static = g[c].means.detach().double().numpy()[labels == 0]  # [S, 3] canonical static surfels
+    out = {}
+    for j in joints:
+        if j.type != "prismatic" or j.part not in fused:
+            continue
+        canon, _ = fused[j.part]
+        voxel = s.voxel_frac * scale
+        mesh, record = complete_prismatic(canon, np.asarray(j.axis), transforms[j.part], views, static, scale, voxel, s)
+        other = mesh.copy()
+        other.apply_transform(transforms[j.part])
+        fused[j.part] = (mesh, other)
+        out[f"dynamic_{j.part}"] = record
+    return out
 
 
 def check_motion(init, num_parts: int | None) -> None:
@@ -260,7 +286,9 @@ def reconstruct(scene, settings: PipelineSettings, num_parts: int | None = None,
         em, prep = em_stage(scene, g, init, settings.em, degraded, say)
     joints, parts, evidence = joints_stage(scene, g, init, em, prep, settings.em, degraded)
     with timer("meshes"):
-        meshes, parts = mesh_stage(scene, g, init, prep, parts, settings.mesh, degraded)
+        meshes, parts, completion = mesh_stage(scene, g, init, prep, parts, joints, settings.mesh, degraded)
+    if completion:
+        evidence["mesh_completion"] = completion
     if out_dir:
         from gear.em.renders import write_segmentation
 

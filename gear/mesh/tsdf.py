@@ -35,6 +35,22 @@ class MeshSettings:
     """Keep only the largest connected component of each part mesh."""
     max_voxels: int = 8_000_000
     """Cap on voxels per part volume; the voxel grows (recorded) when a part would exceed it."""
+    complete_prismatic: bool = True
+    """Sweep each prismatic part's cross-section into space hidden in every view of both states
+    (gear.mesh.complete: the back of a drawer box); false keeps the fused surface only."""
+    complete_free_frac: float = 0.05
+    """A sweep slice whose points are seen through in more than this fraction stops the sweep."""
+    complete_free_run: int = 3
+    """The sweep stops at the first of this many consecutive seen-through slices (one voxel apart)."""
+    complete_free_views: int = 2
+    """A point counts as seen through when at least this many views of one state saw past it."""
+    complete_margin_frac: float = 0.01
+    """Depth margin, relative to the bounding diagonal, before a view counts as seeing past a point."""
+    complete_section_frac: float = 0.9
+    """The swept cross-section is the first, from the part's end inwards, whose length reaches this
+    fraction of the median over the part's outer half (the very end of the seen surface is ragged)."""
+    complete_min_voxels: float = 3.0
+    """Sweeps shorter than this many TSDF voxels are not added."""
 
 
 @dataclass(frozen=True)

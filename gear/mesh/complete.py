@@ -1,0 +1,190 @@
+"""Completion of prismatic parts into space no camera saw (numpy + trimesh).
+
+A drawer is pulled out only part of its depth, so the back of its box is inside the carcass in both
+states and no view ever sees it: the fused part mesh stops where the part enters the static body.
+A prismatic part moves along its axis, so what lies behind that entry is, for the common case, more
+of the same cross-section. The completion sweeps the part's cross-section along the slide axis,
+slice by slice, for as long as the swept surface stays in space that every view of *both* states
+reports as hidden (behind an observed surface), and never beyond the static body's own extent along
+the axis. It then closes the sweep with a cap (the convex hull of the cross-section).
+
+Slices within the margin of the seen end are not tested (rays graze the part's own edge there).
+Free-space evidence per point and view: the observed depth at its pixel (3x3 minimum, so depth edges
+do not count) lies beyond the point by more than a margin; a background pixel (alpha < 0.5) is
+beyond everything; an invalid depth (0 on the object) is no evidence. The sweep stops at the first
+of ``complete_free_run`` consecutive slices that each have more than ``complete_free_frac`` of their
+points seen through by at least ``complete_free_views`` views of either state. Both directions along the axis are tried; towards the front the first slice
+is already in free space, so nothing is added there. A part that is fully seen in one state (a sliding panel, a
+tray pulled all the way out) is left as it is for the same reason.
+
+Only captured depth and the part's own motion are used; the sweep length and why it stopped are
+recorded in the result. Settings: the ``complete_*`` fields of gear.mesh.MeshSettings.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class DepthViews:
+    """The observed depth of one state's train views, prepared for free-space queries."""
+
+    cameras: tuple
+    """gear.io Camera per view (OpenCV c2w)."""
+    beyond: np.ndarray
+    """[N, H, W] float32 nearest observed depth in the 3x3 neighbourhood: +inf for background,
+    -inf where no pixel of the neighbourhood could be measured (no evidence)."""
+
+    @staticmethod
+    def from_views(cameras, depth: np.ndarray, alpha: np.ndarray) -> "DepthViews":
+        """``depth`` [N, H, W] (0 = no measurement), ``alpha`` [N, H, W] foreground."""
+        from scipy.ndimage import minimum_filter
+
+        d = np.where(depth > 0, depth, np.where(alpha < 0.5, np.inf, -np.inf)).astype(np.float32)
+        return DepthViews(tuple(cameras), minimum_filter(d, size=(1, 3, 3), mode="nearest"))
+
+
+def seen_through(points: np.ndarray, views: DepthViews, margin: float) -> np.ndarray:
+    """[P] number of views whose observed depth lies more than ``margin`` beyond each point [P, 3]."""
+    count = np.zeros(len(points), dtype=np.int32)
+    for cam, beyond in zip(views.cameras, views.beyond):
+        w2c = cam.w2c
+        pc = points @ w2c[:3, :3].T + w2c[:3, 3]  # [P, 3] camera frame
+        z = pc[:, 2]
+        front = z > 1e-9
+        u = np.floor(cam.fx * pc[:, 0] / np.where(front, z, 1.0) + cam.cx).astype(np.int64)
+        v = np.floor(cam.fy * pc[:, 1] / np.where(front, z, 1.0) + cam.cy).astype(np.int64)
+        inside = front & (u >= 0) & (u < beyond.shape[1]) & (v >= 0) & (v < beyond.shape[0])
+        obs = np.full(len(points), -np.inf, dtype=np.float64)
+        obs[inside] = beyond[v[inside], u[inside]]
+        count += obs > z + margin
+    return count
+
+
+def _section(mesh, e: np.ndarray, at: float):
+    """Segments [M, 2, 3] of the mesh's cross-section with the plane x . e = at."""
+    from trimesh.intersections import mesh_plane
+
+    return mesh_plane(mesh, e, e * at)
+
+
+def _profile_points(segments: np.ndarray, spacing: float) -> np.ndarray:
+    """[P, 3] points every ``spacing`` along the section segments."""
+    pts = [segments[:, 0]]
+    length = np.linalg.norm(segments[:, 1] - segments[:, 0], axis=1)
+    for seg, n in zip(segments, np.ceil(length / spacing).astype(int)):
+        if n > 1:
+            t = np.arange(1, n)[:, None] / n
+            pts.append(seg[0] + t * (seg[1] - seg[0]))
+    return np.concatenate(pts)
+
+
+def _pick_section(mesh, e: np.ndarray, voxel: float, s):
+    """(position along e, segments, end of the seen surface along e) of the cross-section the sweep
+    starts from, or None."""
+    u = mesh.vertices @ e
+    u_end, u_lo = float(np.quantile(u, 0.995)), float(u.min())
+    n = int(min(400, (u_end - u_lo) / 2 / voxel))
+    if n < 3:
+        return None
+    at = u_end - voxel * np.arange(1, n + 1)
+    lengths = np.zeros(n)
+    for i, a in enumerate(at):
+        seg = _section(mesh, e, a)
+        lengths[i] = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1).sum() if len(seg) else 0.0
+    ref = float(np.median(lengths))
+    if ref <= 0:
+        return None
+    i = int(np.argmax(lengths >= s.complete_section_frac * ref))
+    return float(at[i]), _section(mesh, e, float(at[i])), u_end
+
+
+def _sweep_mesh(segments: np.ndarray, e: np.ndarray, length: float, colors_from):
+    """Triangles of the section swept by ``length`` along e, closed by the convex hull cap."""
+    import trimesh
+    from scipy.spatial import ConvexHull
+
+    a, b = segments[:, 0], segments[:, 1]
+    m = len(a)
+    verts = np.concatenate([a, b, b + length * e, a + length * e])
+    idx = np.arange(m)
+    faces = np.concatenate([np.stack([idx, idx + m, idx + 2 * m], 1), np.stack([idx, idx + 2 * m, idx + 3 * m], 1)])
+    # cap: hull of the section in the plane, at the end of the sweep
+    e1 = np.cross(e, [1.0, 0, 0] if abs(e[0]) < 0.9 else [0, 1.0, 0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(e, e1)
+    ends = np.concatenate([a, b]) + length * e
+    uv = np.stack([ends @ e1, ends @ e2], 1)
+    try:
+        hull = ConvexHull(uv).vertices
+    except Exception:  # degenerate (collinear) section: no cap
+        hull = np.zeros(0, int)
+    if len(hull) >= 3:
+        base = len(verts)
+        verts = np.concatenate([verts, ends[hull]])
+        fan = np.stack([np.full(len(hull) - 2, base), base + np.arange(1, len(hull) - 1), base + np.arange(2, len(hull))], 1)
+        faces = np.concatenate([faces, fan])
+    from scipy.spatial import cKDTree
+
+    _, nearest = cKDTree(colors_from.vertices).query(verts)
+    cols = np.asarray(colors_from.visual.vertex_colors)[nearest]
+    return trimesh.Trimesh(verts, faces, vertex_colors=cols, process=False)
+
+
+def complete_prismatic(mesh, axis: np.ndarray, T_other: np.ndarray, views: tuple[DepthViews, DepthViews],
+                       static_points: np.ndarray, scale: float, voxel: float, s):
+    """Sweep-complete one prismatic part.
+
+    ``mesh``: the part's fused trimesh in the canonical frame; ``axis`` [3] its slide direction;
+    ``T_other`` [4, 4] its motion canonical -> other state; ``views``: (canonical, other) observed
+    depth; ``static_points`` [S, 3] the static part's canonical surfel centres (bounds the sweep);
+    ``scale`` the bounding diagonal; ``voxel`` the TSDF voxel. Returns (mesh, record): the completed
+    mesh (the input when nothing was added) and what was done in each direction."""
+    import trimesh
+
+    axis = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+    t = np.asarray(T_other, dtype=np.float64)[:3, 3]
+    margin = s.complete_margin_frac * scale
+    record, added = [], []
+    for sign in (1.0, -1.0):
+        e = sign * axis
+        picked = _pick_section(mesh, e, voxel, s)
+        if picked is None or not len(picked[1]):
+            record.append({"direction": e.tolist(), "length": 0.0, "stopped": "no cross-section"})
+            continue
+        at, segments, end = picked
+        # the sweep never leaves the static body's extent along e, in either state
+        deepest = at + max(0.0, float(t @ e))
+        room = float(np.quantile(static_points @ e, 0.999)) - deepest if len(static_points) else 0.0
+        n = int(np.floor(room / voxel))
+        if n < 1:
+            record.append({"direction": e.tolist(), "length": 0.0, "stopped": "outside the static body"})
+            continue
+        prof = _profile_points(segments, voxel)  # [P, 3]
+        steps = voxel * np.arange(1, min(n, 4000) + 1)
+        pts = (prof[None] + steps[:, None, None] * e).reshape(-1, 3)  # [S * P, 3]
+        bad = np.zeros(len(pts), bool)
+        for v, T in zip(views, (np.eye(4), T_other)):
+            q = pts @ T[:3, :3].T + T[:3, 3]
+            bad |= seen_through(q, v, margin) >= s.complete_free_views
+        frac = bad.reshape(len(steps), len(prof)).mean(1)  # [S] seen-through fraction per slice
+        # within a margin of the seen end, rays graze the part's own edge: no evidence there
+        frac[at + steps <= end + margin] = 0.0
+        # a run of slices, not one: a ray grazing between two nearby surfaces can see past a lone slice
+        run = max(1, int(s.complete_free_run))
+        over_one = np.r_[frac > s.complete_free_frac, np.ones(run - 1, bool)]
+        over = np.flatnonzero(np.lib.stride_tricks.sliding_window_view(over_one, run).all(1))
+        k = int(over[0]) if len(over) else len(steps)
+        length = float(steps[k - 1]) if k > 0 else 0.0
+        stopped = "free space" if len(over) else "static body extent"
+        if length < s.complete_min_voxels * voxel:
+            record.append({"direction": e.tolist(), "length": 0.0, "stopped": stopped})
+            continue
+        added.append(_sweep_mesh(segments, e, length, mesh))
+        record.append({"direction": e.tolist(), "length": length, "stopped": stopped,
+                       "section_at": at, "section_segments": int(len(segments))})
+    if not added:
+        return mesh, record
+    return trimesh.util.concatenate([mesh] + added), record
