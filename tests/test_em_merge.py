@@ -82,38 +82,3 @@ def test_depth_evidence_merges_a_spun_piece_but_never_a_far_one():
     _, dqs2, _, _, merges = merge_duplicates(means, _logits(labels, 4), dqs, (None,) * 4, [], 5.0, 0.01, 0.2,
                                              explains)
     assert [(m["kept"], m["removed"], m["by"]) for m in merges] == [(1, 2, "depth")] and dqs2.shape == (3, 8)
-
-
-def _flip_x(pivot_y: float, pivot_z: float) -> np.ndarray:
-    """Half turn about the x axis through (y, z) = pivot."""
-    T = np.diag([1.0, -1.0, -1.0, 1.0])
-    T[1, 3], T[2, 3] = 2 * pivot_y, 2 * pivot_z
-    return T
-
-
-def test_colocated_pairs_flag_two_faces_of_one_slab_landing_on_one_place():
-    """A flipped lid split in two: its outer face under the half turn, its inner face under a slide that
-    lands it on the same closed top. At any scale the pair is flagged; two drawers side by side are not."""
-    from gear.em.merge import colocated_pairs
-
-    for scale in (0.3, 3.0):
-        rng = np.random.default_rng(1)
-        xy = rng.uniform([-0.5, 0.0], [0.5, 0.6], (600, 2))
-        inner = np.c_[xy, np.zeros(600)]  # open lid (flipped about y = 0, z = 0), inner face up at z = 0
-        outer = np.c_[xy[::-1], np.full(600, -0.02)]  # outer face down, 2 cm below
-        means = scale * np.concatenate([inner, outer])
-        labels = np.repeat([1, 2], 600)
-        flip = _flip_x(0.0, 0.0)
-        flip[:3, 3] *= scale
-        slide = np.eye(4)
-        slide[:3, 3] = scale * np.array([0.0, -0.6, 0.02])  # inner face -> closed top (z = 0.02)
-        T = np.stack([np.eye(4), slide, flip])
-        pairs = colocated_pairs(means, labels, T, 0.03 * scale, 0.5)
-        assert [(p["a"], p["b"]) for p in pairs] in ([(1, 2)], [(2, 1)]) and pairs[0]["share"] > 0.9
-        # two drawers next to each other, pulled by different amounts: never in one place
-        d1 = np.c_[rng.uniform([-0.5, 0, 0], [0, 0.4, 0.2], (400, 3))] * scale
-        d2 = np.c_[rng.uniform([0.0, 0, 0], [0.5, 0.4, 0.2], (400, 3))] * scale
-        T1, T2 = np.eye(4), np.eye(4)
-        T1[1, 3], T2[1, 3] = 0.1 * scale, 0.25 * scale
-        assert colocated_pairs(np.concatenate([d1, d2]), np.repeat([1, 2], 400), np.stack([np.eye(4), T1, T2]),
-                               0.03 * scale, 0.5) == []

@@ -8,10 +8,6 @@ the other state's depth as well under the larger part's motion as under its own 
 symmetric piece, e.g. a round porthole, can spin under ICP to a different motion that fits equally
 well). Parts that moved differently, or that are separated by static surfels (two drawers opened by the
 same amount), are kept apart.
-
-On the selected iterate, two touching parts that land on each other in the other state
-(``colocated_pairs``) are one body seen twice; which of their two motions it made is left to the
-held-out views (gear.em.schedule).
 """
 from __future__ import annotations
 
@@ -57,31 +53,6 @@ def duplicate_pairs(means: np.ndarray, labels: np.ndarray, transforms: np.ndarra
             elif explains is not None and explains(big, small, transforms, labels):
                 out.append({"a": big, "b": small, "gap_rel": round(gap, 6), "by": "depth"})
     return sorted(out, key=lambda p: p["gap_rel"])
-
-
-def colocated_pairs(means: np.ndarray, labels: np.ndarray, transforms: np.ndarray, touch_radius: float,
-                    min_frac: float) -> list[dict]:
-    """Pairs of touching movable parts that land on each other in the other state: at least
-    ``min_frac`` of the smaller part's moved surfels lie within ``touch_radius`` of the other's moved
-    surfels. Two bodies cannot share a place, so one of the two motions is wrong for its part. Most
-    co-located first; each as dict(a, b, share) with a the part with more surfels."""
-    from scipy.spatial import cKDTree
-
-    out = []
-    K = transforms.shape[0] - 1
-    counts = np.bincount(labels, minlength=K + 1)
-    moved = [means @ T[:3, :3].T + T[:3, 3] for T in transforms]  # [K+1] x [N, 3]
-    for a in range(1, K + 1):
-        for b in range(a + 1, K + 1):
-            if not _touch(means[labels == a], means[labels == b], touch_radius):
-                continue
-            big, small = (a, b) if counts[a] >= counts[b] else (b, a)
-            pb, ps = moved[big][labels == big], moved[small][labels == small]
-            d, _ = cKDTree(pb).query(ps, k=1, distance_upper_bound=touch_radius)
-            share = float(np.isfinite(d).mean()) if len(ps) else 0.0
-            if share >= min_frac:
-                out.append({"a": big, "b": small, "share": round(share, 4)})
-    return sorted(out, key=lambda p: -p["share"])
 
 
 def merge_duplicates(means: np.ndarray, logits: torch.Tensor, dqs: torch.Tensor, types: tuple, angles: list,

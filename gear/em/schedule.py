@@ -242,9 +242,6 @@ def _select_parts(app, chosen: dict, angles: list, inp: EMInputs, src: tuple, me
         return logits, dqs, types, angles
     if s.min_part_support > 0:
         logits, dqs, types, angles, sel["pruned"] = _prune_unsupported(logits, dqs, types, angles, inp, src, s)
-    if s.colocate_frac > 0 and dqs.shape[0] > 2:
-        logits, dqs, types, angles, sel["colocated"] = _merge_colocated(app, logits, dqs, types, angles, inp,
-                                                                        means, spacing, s)
     if s.axis_snap_deg > 0 and inp.cloud_canonical is not None:
         dqs, sel["axis_snap"] = _snap_axes(app, logits, dqs, types, inp, src, s)
         if s.merge_tol > 0 and dqs.shape[0] > 2:  # parts aligned onto the same joint are one part
@@ -252,41 +249,6 @@ def _select_parts(app, chosen: dict, angles: list, inp: EMInputs, src: tuple, me
                 means, logits, dqs, types, angles, inp.scale, s.merge_tol, spacing * s.connect_radius,
                 _depth_explains(inp, src, s))
     return logits, dqs, types, angles
-
-
-def _merge_colocated(app, logits, dqs, types, angles, inp: EMInputs, means, spacing: float, s: EMSettings):
-    """Merge touching parts that land on each other in the other state (gear.em.merge.colocated_pairs)
-    into whichever of their motions gives the lower held-out loss, when that loss is within
-    ``colocate_loss_tol`` of the unmerged one's. Returns (logits, dqs, types, angles, records)."""
-    from gear.em.merge import colocated_pairs, drop_part
-
-    def loss(lg, q, ty) -> float:
-        return heldout_loss(app.surfels(), lg.argmax(1), project_motions(q, ty), inp.test, include_state0=s.train_surfels)
-
-    records, tried = [], set()
-    while dqs.shape[0] > 2:
-        T = dq_to_matrix(dqs.double()).numpy()
-        pairs = [p for p in colocated_pairs(means, logits.argmax(1).numpy(), T, spacing * s.connect_radius,
-                                            s.colocate_frac) if (p["a"], p["b"]) not in tried]
-        if not pairs:
-            break
-        a, b = pairs[0]["a"], pairs[0]["b"]
-        tried.add((a, b))
-        base = loss(logits, dqs, types)
-        options = []
-        for keep, drop in ((a, b), (b, a)):
-            cand = drop_part(logits, dqs, types, angles, drop, keep)
-            options.append((loss(cand[0], cand[1], cand[2]), keep, drop, cand))
-        best = min(options, key=lambda o: o[0])
-        rec = {"parts": [a, b], "share": pairs[0]["share"], "heldout_unmerged": base,
-               "heldout_kept": {str(o[1]): o[0] for o in options}, "merged": best[0] <= base * (1 + s.colocate_loss_tol)}
-        if rec["merged"]:
-            rec["kept"], rec["removed"] = best[1], best[2]
-            log.info("EM: parts %d and %d land on each other; merged into %d's motion", a, b, best[1])
-            logits, dqs, types, angles = best[3]
-            tried = set()  # part numbers changed
-        records.append(rec)
-    return logits, dqs, types, angles, records
 
 
 def _snap_axes(app, logits, dqs, types, inp: EMInputs, src: tuple, s: EMSettings):

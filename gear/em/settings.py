@@ -113,15 +113,6 @@ class EMSettings:
     merge_min_common: float = 0.5
     """... over common matched points that are at least this share of its own motion's matches (a
     symmetric piece spun by ICP to another motion that fits as well)."""
-    colocate_frac: float = 0.5
-    """Two touching movable parts are one body seen twice when, moved to the other state, at least this
-    share of the smaller one's surfels lands within the touch radius of the other's (two bodies cannot
-    be in one place: noisy box_flip's lid split into its inner face, slid onto the closed top, and its
-    outer face, flipped onto it). The pair is merged into whichever motion gives the lower held-out
-    loss (0 = never test)."""
-    colocate_loss_tol: float = 0.05
-    """... and the merge is kept when that held-out loss is at most this fraction above the unmerged
-    iterate's (one part fewer fits the held-out views almost as well)."""
     min_part_support: float = 0.002
     """A movable part of the selected iterate whose motion puts fewer than this share of all canonical
     depth points on the other state's observed surface is dropped (its surfels become static): a
