@@ -208,3 +208,38 @@ def test_selection_needs_new_coverage():
     seen = Evaluation(0, np.eye(4), np.where(cov >= 0, s.cost_supported, s.cost_neutral), cov, "seen")
     parts, labels, _, _ = select_parts([hide, seen], ident, centers, grid, s)
     assert len(parts) == 1 and parts[0]["source"] == "seen" and labels[0].all()
+
+
+@pytest.mark.parametrize("scale", [0.3, 3.0])
+def test_split_landing_where_its_part_already_lands_is_rejected(scale):
+    """A flipped lid: the half turn lands the outer face on the closed top and leaves the inner face
+    hidden; a slide would land the inner face on that same top. The slide is the same body seen twice
+    (rejected as 'colocated'). Had the half turn contradicted those voxels, the slide would be a real
+    split (a second drawer) and is kept."""
+    from gear.init.scoring import Evaluation, select_parts
+
+    s = InitSettings()
+    g = 0.01 * scale
+    xy = np.stack(np.meshgrid(np.arange(-20, 20), np.arange(0, 30)), -1).reshape(-1, 2) * g  # lid cells
+    outer = np.c_[xy, np.full(len(xy), -2 * g)]  # open lid, outer face down
+    inner = np.c_[xy, np.zeros(len(xy))]  # inner face up
+    centers = [np.concatenate([outer, inner])]
+    n = len(xy)
+    grid = voxels.VoxelGrid(np.full(3, -1.0 * scale), g, (200, 200, 200))
+    flip = np.diag([1.0, -1.0, -1.0, 1.0])  # half turn about the x axis through the origin
+    slide = np.eye(4)
+    slide[:3, 3] = [0.0, -29 * g, 2 * g]  # inner face (y 0..29g, z 0) -> closed top (y -29g..0, z 2g)
+    ident = [np.full(2 * n, s.cost_violating)]
+    cov = np.arange(2 * n)
+    sup, neu = s.cost_supported - 1.0, s.cost_neutral
+    turn = Evaluation(0, flip, np.r_[np.full(n, sup), np.full(n, neu)], np.where(cov < n, cov, -1), "turn")
+    slid = Evaluation(0, slide, np.r_[np.full(n, neu), np.full(n, sup)], np.where(cov >= n, cov, -1), "slide")
+    parts, labels, dec, _ = select_parts([turn, slid], ident, centers, grid, s)
+    assert [p["source"] for p in parts] == ["turn"]
+    assert "colocated" in dec[-1]["best_rejected"][0]["rejected_for"]
+    # two drawers instead: each motion contradicts the other's voxels, and the slide is a second part
+    viol = s.cost_violating
+    turn_bad = Evaluation(0, flip, np.r_[np.full(n, sup), np.full(n, viol)], np.where(cov < n, cov, -1), "turn")
+    slid_bad = Evaluation(0, slide, np.r_[np.full(n, viol), np.full(n, sup)], np.where(cov >= n, cov, -1), "slide")
+    parts, _, _, _ = select_parts([turn_bad, slid_bad], ident, centers, grid, s)
+    assert sorted(p["source"] for p in parts) == ["slide", "turn"]

@@ -13,8 +13,10 @@ voxels it takes over improve by at least ``min_gain`` on average (``split_min_ga
 already explained cluster), enough of them were violating at identity (the part really moved), it
 is at least ``min_part_frac`` of the object, and it newly covers other-state dynamic voxels
 numbering ``min_coverage_frac`` of its voxels (a part seen in one state is seen in the other; a
-motion that only hides voxels explains nothing). Covering other-state dynamic voxels that no part
-has covered yet earns ``coverage_bonus`` per voxel. The decision log holds every acceptance and,
+motion that only hides voxels explains nothing). A split inside an explained cluster must not land
+where that cluster's part already puts its remaining voxels (``split_colocate_frac``: two bodies cannot
+be in one place). Covering other-state dynamic voxels that no part has covered yet earns
+``coverage_bonus`` per voxel. The decision log holds every acceptance and,
 where the search stopped, the best rejected candidates with the failed criteria.
 """
 from __future__ import annotations
@@ -137,6 +139,10 @@ def select_parts(evals: list[Evaluation], identity: list[np.ndarray], centers: l
     while max_parts is None or len(parts) < max_parts:
         recs = [r for e_i, e in enumerate(evals) if e_i not in used
                 for r in [_candidate(e_i, e, cur, labels, identity, covered, settings, relax, min_vox)] if r]
+        for r in recs:
+            if r["ok"] and labels[r["cluster"]].any() and _colocated(evals[r["eval"]], r["sw"], parts, labels, cur,
+                                                                       centers, grid, settings):
+                r["ok"], r["rejected_for"] = False, r["rejected_for"] + ["colocated"]
         acc = [r for r in recs if r["ok"]]
         if not acc:
             best_rej = sorted(recs, key=lambda r: -r["gain"])[:3]  # evidence: why the search stopped
@@ -178,6 +184,34 @@ def _candidate(e_i, e: Evaluation, cur, labels, identity, covered, settings, rel
     return dict(eval=e_i, ok=not why, sw=sw, new_cov=new_cov, cluster=int(c), gain=round(gain, 2), voxels=n_sw,
                 gain_per_voxel=round(gain / n_sw, 3), moved_frac=round(moved, 3), new_coverage=len(new_cov),
                 source=e.source, rejected_for=why)
+
+
+def _colocated(e: Evaluation, sw: np.ndarray, parts, labels, cur, centers, grid, settings) -> bool:
+    """A split candidate lands where the part it splits from already puts other voxels: at least
+    ``split_colocate_frac`` of the voxels it takes over are voxels that part's motion did not contradict
+    and that the candidate lands on observed surface within 1.5 voxels of where the part lands the
+    supported voxels it keeps and the candidate cannot support (``cur`` [n] the current costs)."""
+    if settings.split_colocate_frac <= 0 or not sw.any():
+        return False
+    from scipy.spatial import cKDTree
+
+    c = e.cluster
+    lab = labels[c]
+    pts = centers[c]  # [n, 3]
+    # [n] what the existing parts keep, land on observed surface, and the candidate cannot land there too
+    # (a drawer's long side slid by a neighbour's pull still lands on itself: one body, not two)
+    held = ~sw & (cur[c] <= settings.cost_supported) & (e.cost > settings.cost_supported)
+    mine = [pts[(lab == k) & held] @ parts[k - 1].T[:3, :3].T + parts[k - 1].T[:3, 3]
+            for k in np.unique(lab[lab > 0])]
+    mine = np.concatenate(mine) if mine else np.zeros((0, 3))
+    # what the candidate newly lands on surface although the part's motion did not contradict it (a
+    # voxel violating under the part's motion needs another motion: that is a real split)
+    claimed = sw & (e.cost <= settings.cost_supported) & (cur[c] < settings.cost_violating)
+    if len(mine) == 0 or not claimed.any():
+        return False
+    moved = pts[claimed] @ e.T[:3, :3].T + e.T[:3, 3]
+    d, _ = cKDTree(mine).query(moved, k=1, distance_upper_bound=1.5 * grid.size)
+    return float(np.isfinite(d).sum()) / float(sw.sum()) >= settings.split_colocate_frac
 
 
 def _merge_target(parts, e: Evaluation, labels, centers, grid, settings) -> int | None:

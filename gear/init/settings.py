@@ -42,6 +42,12 @@ class InitSettings:
     """Split searches use residual voxels this many voxels away from the voxels an accepted motion
     supports (when enough remain): the hidden far face of a moved slab (a door's inner face) stays
     with its part instead of seeding a duplicate motion."""
+    split_colocate_frac: float = 0.5
+    """A split is the same body seen twice, and is rejected, when at least this share of the voxels it
+    takes over were not contradicted by the part it splits from and land within 1.5 voxels of where
+    that part lands voxels only it supports (two bodies cannot be in one place; noisy box_flip: the
+    lid's inner face, hidden under the half turn, slid onto the closed top, where the half turn puts
+    the outer face). Voxels the part's motion contradicts need another motion: a real split. 0 = off."""
     split_rounds: int = 2
     """Rounds of re-searching motions on the unexplained residual of explained components."""
     dilation: int = 1
