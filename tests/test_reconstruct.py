@@ -40,3 +40,36 @@ def test_cabinet_door_end_to_end(cabinet, tmp_path):
         for p in back.parts:
             assert os.path.isfile(os.path.join(str(tmp_path), p.meshes[state]))
     assert os.listdir(os.path.join(str(tmp_path), "renders"))
+
+
+def test_drawer_end_to_end_completes_the_hidden_box(tmp_path_factory, tmp_path):
+    """A small drawer: one prismatic joint along the slide, and its mesh swept back into the carcass
+    (the back of the box is hidden in both states): the fused surface covers under 3/4 of the GT box's
+    depth (read here only), the completed mesh over 85% of it."""
+    from gear.io import load_scene
+    from gear.io.gt import load_gt
+    from gear.reconstruct import pipeline_settings, reconstruct
+    from sim_checks.synth import SynthSettings, synthesize
+
+    data = str(tmp_path_factory.mktemp("rec") / "drawer")
+    # 128 px / 24 views: at 96 px / 16 views the coarse init adds a spurious 128-surfel hinge part
+    synthesize("drawer", data, SynthSettings(views=24, test_views=2, res=128, seed=0))
+    fast = {"recon": {"iterations": 40}, "em": {"iterations": 30, "alternate_every": 10, "classify_at": 10,
+                                                "resolution_scale": 1.0, "test_views": 2},
+            "mesh": {"voxel_frac": 0.012, "sdf_trunc_frac": 0.04, "max_views": 6, "resolution_scale": 1.0}}
+    result, meshes = reconstruct(load_scene(data), pipeline_settings("fast", fast, seed=0), out_dir=str(tmp_path))
+    gt = load_gt(data)
+    assert len(result.joints) == 1 and result.joints[0].type == "prismatic"
+    cos = abs(float(np.dot(result.joints[0].axis, gt.joints[0].axis)) / np.linalg.norm(gt.joints[0].axis))
+    assert np.degrees(np.arccos(min(1.0, cos))) < 2.0
+    sweeps = result.evidence["mesh_completion"]["dynamic_1"]
+    assert max(s["length"] for s in sweeps) > 0 and min(s["length"] for s in sweeps) == 0.0
+    import trimesh
+
+    state = result.canonical_state
+    gt_mesh = trimesh.load(os.path.join(data, gt.mesh_path(state, 1)), process=False)
+    axis = np.asarray(result.joints[0].axis)
+    extent = lambda v: float(np.ptp(np.asarray(v) @ axis))  # depth of the box along the slide
+    # the fused surface alone covers the pulled-out part of the box; the sweep, nearly all of it
+    assert sweeps[0]["seen_extent"] < 0.75 * extent(gt_mesh.vertices)
+    assert extent(meshes[(1, state)].vertices) > 0.85 * extent(gt_mesh.vertices)

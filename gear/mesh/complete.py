@@ -148,6 +148,7 @@ def complete_prismatic(mesh, axis: np.ndarray, T_other: np.ndarray, views: tuple
     t = np.asarray(T_other, dtype=np.float64)[:3, 3]
     margin = s.complete_margin_frac * scale
     record, added = [], []
+    seen = float(np.ptp(mesh.vertices @ axis))  # extent of the fused surface along the axis
     for sign in (1.0, -1.0):
         e = sign * axis
         picked = _pick_section(mesh, e, voxel, s)
@@ -185,6 +186,8 @@ def complete_prismatic(mesh, axis: np.ndarray, T_other: np.ndarray, views: tuple
         added.append(_sweep_mesh(segments, e, length, mesh))
         record.append({"direction": e.tolist(), "length": length, "stopped": stopped,
                        "section_at": at, "section_segments": int(len(segments))})
+    for r in record:
+        r["seen_extent"] = seen
     if not added:
         return mesh, record
     return trimesh.util.concatenate([mesh] + added), record
