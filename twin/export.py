@@ -276,12 +276,19 @@ def _part_asset(obj, i, pos, mesh, col, assets, settings, report) -> tuple[PartA
     import time
 
     from twin.inertia import part_inertial
-    from twin.meshes import clean_mesh, decimate, write_obj_plain, write_visual
+    from twin.meshes import clean_mesh, decimate, seen_faces, write_obj_plain, write_visual
 
     t0 = time.perf_counter()
     part = obj.parts[i]
     n_in = len(mesh.faces)
-    vis = decimate(clean_mesh(mesh), settings.max_visual_faces, settings.seed)
+    seen = seen_faces(mesh)
+    if not seen.all():  # geometry no view saw (a swept drawer box): collision and inertia only
+        note = (f"{part.name}: {int((~seen).sum())} of {n_in} faces were never seen (completed behind the "
+                "observed surface): in the collision hulls and inertia, not in the visual mesh")
+        log.info(note)
+        report["notes"].append(note)
+    vis = decimate(clean_mesh(mesh.submesh([np.flatnonzero(seen)], append=True) if not seen.all() else mesh),
+                   settings.max_visual_faces, settings.seed)
     pieces = write_visual(vis, assets, f"{part.name}_visual", settings.max_materials, settings.bake_cell_px)
     if len(vis.faces) > settings.max_visual_faces:
         report["degraded"].append(f"{part.name}: visual mesh kept {len(vis.faces)} faces, over the budget of "

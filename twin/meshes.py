@@ -37,6 +37,19 @@ class VisualPiece:
     """Triangles written."""
 
 
+def seen_faces(mesh) -> np.ndarray:
+    """[F] bool: faces with no vertex marked unseen (alpha ``gear.mesh.complete.UNSEEN_ALPHA``: geometry
+    no view saw, e.g. a swept drawer box, which goes into collision and inertia but not into the visual
+    mesh); all True for meshes with texture or face colours."""
+    from gear.mesh.complete import UNSEEN_ALPHA
+
+    vis = getattr(mesh, "visual", None)
+    if vis is None or getattr(vis, "kind", None) != "vertex":
+        return np.ones(len(mesh.faces), bool)
+    alpha = np.asarray(vis.vertex_colors)[:, 3]
+    return ~(alpha[mesh.faces] == UNSEEN_ALPHA).any(axis=1)
+
+
 def clean_mesh(mesh, rel_tol: float = 1e-7):
     """A copy with duplicate vertices merged (tolerance ``rel_tol`` × bounding diagonal; uv seams kept),
     degenerate and duplicate faces and unreferenced vertices removed."""

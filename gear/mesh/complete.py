@@ -17,7 +17,10 @@ points seen through by at least ``complete_free_views`` views of either state. B
 is already in free space, so nothing is added there. A part that is fully seen in one state (a sliding panel, a
 tray pulled all the way out) is left as it is for the same reason.
 
-Only captured depth and the part's own motion are used; the sweep length and why it stopped are
+The swept vertices carry alpha ``UNSEEN_ALPHA``: the exported asset uses them for collision
+and inertia (a box that holds what is put in it), not for its visual mesh (no camera saw them, and
+behind a hole in the static mesh they would show). Only captured depth and the part's own motion are
+used; the sweep length and why it stopped are
 recorded in the result. Settings: the ``complete_*`` fields of gear.mesh.MeshSettings.
 """
 from __future__ import annotations
@@ -25,6 +28,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+UNSEEN_ALPHA = 0
+"""Vertex-colour alpha of geometry no view saw (the sweep): twin.meshes.seen_faces leaves it out of the
+exported visual mesh; collision hulls and inertia keep it."""
 
 
 @dataclass(frozen=True)
@@ -129,7 +136,8 @@ def _sweep_mesh(segments: np.ndarray, e: np.ndarray, length: float, colors_from)
     from scipy.spatial import cKDTree
 
     _, nearest = cKDTree(colors_from.vertices).query(verts)
-    cols = np.asarray(colors_from.visual.vertex_colors)[nearest]
+    cols = np.asarray(colors_from.visual.vertex_colors)[nearest].copy()  # [V, 4] RGBA
+    cols[:, 3] = UNSEEN_ALPHA  # never seen: the export keeps it out of the visual mesh
     return trimesh.Trimesh(verts, faces, vertex_colors=cols, process=False)
 
 
