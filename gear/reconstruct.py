@@ -232,14 +232,15 @@ def complete_stage(scene, g: list, init, labels: np.ndarray, transforms: np.ndar
     ``fused`` {part: (canonical mesh, other mesh)}; returns {part name: sweep record}."""
     from gear.mesh.complete import DepthViews, complete_prismatic
 
+    prismatic = [j for j in joints if j.type == "prismatic" and j.part in fused]
+    if not prismatic:
+        return {}
     c = init.canonical
     views = tuple(DepthViews.from_views(st.train.cameras, st.train.depth, st.train.alpha)
                   for st in (scene.states[c], scene.states[1 - c]))
     static = g[c].means.detach().double().numpy()[labels == 0]  # [S, 3] canonical static surfels
     out = {}
-    for j in joints:
-        if j.type != "prismatic" or j.part not in fused:
-            continue
+    for j in prismatic:
         canon, _ = fused[j.part]
         voxel = s.voxel_frac * scale
         mesh, record = complete_prismatic(canon, np.asarray(j.axis), transforms[j.part], views, static, scale, voxel, s)
