@@ -154,14 +154,30 @@ def em_stage(scene, g: list, init, s: EMSettings, degraded: list, say):
     return run_em(inp, s, progress=say), prep
 
 
-def joints_stage(scene, g: list, init, em, prep, s: EMSettings, degraded: list):
-    """Joints of the selected iterate; parts with too few surfels are dropped (recorded)."""
+def depth_views(scene, init) -> tuple:
+    """Free-space queries (gear.em.freespace.DepthViews) on the train depth of (canonical, other) state."""
+    from gear.em.freespace import DepthViews
+
+    c = init.canonical
+    return tuple(DepthViews.from_views(st.train.cameras, st.train.depth, st.train.alpha)
+                 for st in (scene.states[c], scene.states[1 - c]))
+
+
+def joints_stage(scene, g: list, init, em, prep, s: EMSettings, degraded: list, views=None):
+    """Joints of the selected iterate; parts with too few surfels are dropped (recorded). With ``views``
+    (``depth_views``) the labels first get the free-space relabel (gear.em.relabel)."""
     from gear.em.dualquat import dq_to_matrix
     from gear.em.joints import extract_joint, joint_motion
     from gear.io.result import JointResult, PartResult
 
     labels = em.labels.numpy()
     means = g[init.canonical].means.detach().double().numpy()
+    relabel = None
+    if s.free_space_relabel and views is not None:
+        from gear.em.relabel import free_space_relabel
+
+        labels, relabel = free_space_relabel(means, labels, dq_to_matrix(em.dqs.double()).numpy(), views[1],
+                                             s.free_space_margin * prep.scale, s.free_space_views)
     canon, other = scene.states[init.canonical].name, scene.states[1 - init.canonical].name
     keep = [0]
     for k in range(1, em.dqs.shape[0]):
@@ -191,11 +207,13 @@ def joints_stage(scene, g: list, init, em, prep, s: EMSettings, degraded: list):
     evidence = {"coarse_init": init.evidence, "num_parts_estimated": len(keep) - 1,
                 "em": {"rotation_deg": em.rotation_deg, "joint_types": list(em.joint_types), "history": em.history},
                 "joint_residuals": residuals}
+    if relabel is not None:
+        evidence["free_space_relabel"] = relabel
     prep.final = (new_labels, np.stack(transforms))
     return joints, parts, evidence
 
 
-def mesh_stage(scene, g: list, init, prep, parts: list, joints: list, s: MeshSettings, degraded: list):
+def mesh_stage(scene, g: list, init, prep, parts: list, joints: list, s: MeshSettings, degraded: list, views=None):
     """TSDF meshes of every part in both states, prismatic parts completed into hidden space; returns
     (meshes {(part, state): trimesh}, parts, completion records)."""
     from gear.io.result import PartResult, mesh_relpath
@@ -213,7 +231,8 @@ def mesh_stage(scene, g: list, init, prep, parts: list, joints: list, s: MeshSet
     fused, notes = part_meshes(g[c].detach(), labels, transforms, cams(scene.states[c]), cams(scene.states[1 - c]),
                                prep.scale, s)
     degraded += notes
-    completion = complete_stage(scene, g, init, labels, transforms, joints, fused, prep.scale, s) if s.complete_prismatic else {}
+    completion = (complete_stage(scene, g, init, labels, transforms, joints, fused, prep.scale, s, views)
+                  if s.complete_prismatic else {})
     names = (scene.states[c].name, scene.states[1 - c].name)
     meshes, out_parts = {}, []
     for p in parts:
@@ -227,17 +246,16 @@ def mesh_stage(scene, g: list, init, prep, parts: list, joints: list, s: MeshSet
 
 
 def complete_stage(scene, g: list, init, labels: np.ndarray, transforms: np.ndarray, joints: list, fused: dict,
-                   scale: float, s: MeshSettings) -> dict:
+                   scale: float, s: MeshSettings, views=None) -> dict:
     """Sweep-complete every prismatic part's mesh into hidden space (gear.mesh.complete), in place in
     ``fused`` {part: (canonical mesh, other mesh)}; returns {part name: sweep record}."""
-    from gear.mesh.complete import DepthViews, complete_prismatic
+    from gear.mesh.complete import complete_prismatic
 
     prismatic = [j for j in joints if j.type == "prismatic" and j.part in fused]
     if not prismatic:
         return {}
     c = init.canonical
-    views = tuple(DepthViews.from_views(st.train.cameras, st.train.depth, st.train.alpha)
-                  for st in (scene.states[c], scene.states[1 - c]))
+    views = views if views is not None else depth_views(scene, init)
     static = g[c].means.detach().double().numpy()[labels == 0]  # [S, 3] canonical static surfels
     out = {}
     for j in prismatic:
@@ -285,9 +303,10 @@ def reconstruct(scene, settings: PipelineSettings, num_parts: int | None = None,
     degraded += list(init.evidence.get("degraded", []) if isinstance(init.evidence, dict) else [])
     with timer("em"):
         em, prep = em_stage(scene, g, init, settings.em, degraded, say)
-    joints, parts, evidence = joints_stage(scene, g, init, em, prep, settings.em, degraded)
+    views = depth_views(scene, init) if settings.em.free_space_relabel or settings.mesh.complete_prismatic else None
+    joints, parts, evidence = joints_stage(scene, g, init, em, prep, settings.em, degraded, views)
     with timer("meshes"):
-        meshes, parts, completion = mesh_stage(scene, g, init, prep, parts, joints, settings.mesh, degraded)
+        meshes, parts, completion = mesh_stage(scene, g, init, prep, parts, joints, settings.mesh, degraded, views)
     if completion:
         evidence["mesh_completion"] = completion
     if out_dir:

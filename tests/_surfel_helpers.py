@@ -121,3 +121,32 @@ def toy_cabinet_scene(angle_deg=60.0, size=48, n_train=10, n_test=2, **kw):
         states.append(StateData(name, train, test))
     scene = Scene("", tuple(states))
     return scene, g_open, labels, np.linalg.inv(T_open), sel
+
+
+def box_between(lo, hi):
+    """Axis-aligned trimesh box from corner lo to corner hi."""
+    import trimesh
+
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return trimesh.creation.box(extents=hi - lo, transform=trimesh.transformations.translation_matrix((lo + hi) / 2))
+
+
+def depth_views_of(meshes, cams):
+    """Ray-cast z-depth [N, H, W] and alpha of the union of ``meshes`` from each camera."""
+    import open3d as o3d
+
+    from gear.em.freespace import DepthViews
+
+    scene = o3d.t.geometry.RaycastingScene()
+    for m in meshes:
+        scene.add_triangles(o3d.core.Tensor(np.asarray(m.vertices, np.float32)), o3d.core.Tensor(np.asarray(m.faces, np.uint32)))
+    depths = []
+    for cam in cams:
+        u, v = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
+        d_cam = np.stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones_like(u)], -1)  # z = 1 rays
+        d_w = d_cam @ cam.c2w[:3, :3].T
+        rays = np.concatenate([np.broadcast_to(cam.center, d_w.shape), d_w], -1).reshape(-1, 6).astype(np.float32)
+        t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().reshape(cam.height, cam.width)
+        depths.append(np.where(np.isfinite(t), t, 0.0).astype(np.float32))  # t along a z=1 ray is z-depth
+    depth = np.stack(depths)
+    return DepthViews.from_views(cams, depth, (depth > 0).astype(np.float32))

@@ -5,15 +5,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from _surfel_helpers import ring_cameras
-from gear.mesh.complete import DepthViews, complete_prismatic, seen_through
+from _surfel_helpers import box_between as _box, depth_views_of as _depth_views, ring_cameras
+from gear.em.freespace import seen_through
+from gear.mesh.complete import complete_prismatic
 from gear.mesh.tsdf import MeshSettings
 from gear.metrics import mesh_chamfer
-
-
-def _box(lo, hi):
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    return trimesh.creation.box(extents=hi - lo, transform=trimesh.transformations.translation_matrix((lo + hi) / 2))
 
 
 def _chest(a: float):
@@ -30,25 +26,6 @@ def _chest(a: float):
         _box([xa, y0 + t, za], [xa + t, y1, 0.75 * zb]), _box([xb - t, y0 + t, za], [xb, y1, 0.75 * zb]),
         _box([xa + t, y1 - t, za], [xb - t, y1, 0.75 * zb])])
     return carcass, drawer, D
-
-
-def _depth_views(meshes, cams):
-    """Ray-cast z-depth [N, H, W] and alpha of the union of ``meshes`` from each camera."""
-    import open3d as o3d
-
-    scene = o3d.t.geometry.RaycastingScene()
-    for m in meshes:
-        scene.add_triangles(o3d.core.Tensor(np.asarray(m.vertices, np.float32)), o3d.core.Tensor(np.asarray(m.faces, np.uint32)))
-    depths = []
-    for cam in cams:
-        u, v = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
-        d_cam = np.stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones_like(u)], -1)  # z = 1 rays
-        d_w = d_cam @ cam.c2w[:3, :3].T
-        rays = np.concatenate([np.broadcast_to(cam.center, d_w.shape), d_w], -1).reshape(-1, 6).astype(np.float32)
-        t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().reshape(cam.height, cam.width)
-        depths.append(np.where(np.isfinite(t), t, 0.0).astype(np.float32))  # t along a z=1 ray is z-depth
-    depth = np.stack(depths)
-    return DepthViews.from_views(cams, depth, (depth > 0).astype(np.float32))
 
 
 def _moved(mesh, T):

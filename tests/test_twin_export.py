@@ -397,7 +397,7 @@ def test_unseen_faces_go_to_collision_and_inertia_not_to_the_visual_mesh(tmp_pat
     mesh is the seen half only; its collision hull and mass span the whole part."""
     import trimesh
 
-    from gear.mesh.complete import UNSEEN_ALPHA
+    from gear.io.result import UNSEEN_ALPHA
     from twin.model import ArticulatedObject, Joint, Part
 
     box = trimesh.creation.box(bounds=[[-0.2, -0.3, 0.05], [0.2, 0.3, 0.25]]).subdivide().subdivide()

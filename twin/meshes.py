@@ -38,10 +38,10 @@ class VisualPiece:
 
 
 def seen_faces(mesh) -> np.ndarray:
-    """[F] bool: faces with no vertex marked unseen (alpha ``gear.mesh.complete.UNSEEN_ALPHA``: geometry
+    """[F] bool: faces with no vertex marked unseen (alpha ``gear.io.result.UNSEEN_ALPHA``: geometry
     no view saw, e.g. a swept drawer box, which goes into collision and inertia but not into the visual
     mesh); all True for meshes with texture or face colours."""
-    from gear.mesh.complete import UNSEEN_ALPHA
+    from gear.io.result import UNSEEN_ALPHA
 
     vis = getattr(mesh, "visual", None)
     if vis is None or getattr(vis, "kind", None) != "vertex":

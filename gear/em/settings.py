@@ -113,6 +113,13 @@ class EMSettings:
     merge_min_common: float = 0.5
     """... over common matched points that are at least this share of its own motion's matches (a
     symmetric piece spun by ICP to another motion that fits as well)."""
+    free_space_relabel: bool = True
+    """On the selected iterate, a surfel that its part's motion puts in space the other state's cameras
+    see through moves to the nearest part whose motion does not (gear.em.relabel; motions unchanged)."""
+    free_space_views: int = 2
+    """... seen through by at least this many views of the other state ..."""
+    free_space_margin: float = 0.01
+    """... by a depth margin of this fraction of the bounding diagonal."""
     min_part_support: float = 0.002
     """A movable part of the selected iterate whose motion puts fewer than this share of all canonical
     depth points on the other state's observed surface is dropped (its surfels become static): a

@@ -134,6 +134,11 @@ def load_result(result_dir: str) -> ArticulationResult:
     return ArticulationResult.from_json(d)
 
 
+UNSEEN_ALPHA = 0
+"""Vertex-colour alpha that marks part-mesh geometry no view saw (gear.mesh.complete's sweep of a drawer
+box): an exporter puts it into collision and inertia, not into the visual mesh."""
+
+
 def mesh_relpath(part: int, state: str) -> str:
     """Conventional relative path of a part mesh: parts/{state}/static.ply or dynamic_{i}.ply."""
     return os.path.join("parts", state, "static.ply" if part == 0 else f"dynamic_{part}.ply")

@@ -9,65 +9,24 @@ reports as hidden (behind an observed surface), and never beyond the static body
 the axis. It then closes the sweep with a cap (the convex hull of the cross-section).
 
 Slices within the margin of the seen end are not tested (rays graze the part's own edge there).
-Free-space evidence per point and view: the observed depth at its pixel (3x3 minimum, so depth edges
-do not count) lies beyond the point by more than a margin; a background pixel (alpha < 0.5) is
-beyond everything; an invalid depth (0 on the object) is no evidence. The sweep stops at the first
-of ``complete_free_run`` consecutive slices that each have more than ``complete_free_frac`` of their
-points seen through by at least ``complete_free_views`` views of either state. Both directions along the axis are tried; towards the front the first slice
-is already in free space, so nothing is added there. A part that is fully seen in one state (a sliding panel, a
-tray pulled all the way out) is left as it is for the same reason.
+The sweep stops at the first of ``complete_free_run`` consecutive slices that each have more than
+``complete_free_frac`` of their points seen through (gear.em.freespace) by at least
+``complete_free_views`` views of either state. Both directions along the axis are tried; towards the
+front the first slice is already in free space, so nothing is added there. A part that is fully seen
+in one state (a sliding panel, a tray pulled all the way out) is left as it is for the same reason.
 
-The swept vertices carry alpha ``UNSEEN_ALPHA``: the exported asset uses them for collision
-and inertia (a box that holds what is put in it), not for its visual mesh (no camera saw them, and
-behind a hole in the static mesh they would show). Only captured depth and the part's own motion are
-used; the sweep length and why it stopped are
-recorded in the result. Settings: the ``complete_*`` fields of gear.mesh.MeshSettings.
+The swept vertices carry alpha ``gear.io.result.UNSEEN_ALPHA``: the exported asset uses them for
+collision and inertia (a box that holds what is put in it), not for its visual mesh (no camera saw
+them, and behind a hole in the static mesh they would show). Only captured depth and the part's own
+motion are used; the sweep length and why it stopped are recorded in the result. Settings: the
+``complete_*`` fields of gear.mesh.MeshSettings.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-UNSEEN_ALPHA = 0
-"""Vertex-colour alpha of geometry no view saw (the sweep): twin.meshes.seen_faces leaves it out of the
-exported visual mesh; collision hulls and inertia keep it."""
-
-
-@dataclass(frozen=True)
-class DepthViews:
-    """The observed depth of one state's train views, prepared for free-space queries."""
-
-    cameras: tuple
-    """gear.io Camera per view (OpenCV c2w)."""
-    beyond: np.ndarray
-    """[N, H, W] float32 nearest observed depth in the 3x3 neighbourhood: +inf for background,
-    -inf where no pixel of the neighbourhood could be measured (no evidence)."""
-
-    @staticmethod
-    def from_views(cameras, depth: np.ndarray, alpha: np.ndarray) -> "DepthViews":
-        """``depth`` [N, H, W] (0 = no measurement), ``alpha`` [N, H, W] foreground."""
-        from scipy.ndimage import minimum_filter
-
-        d = np.where(depth > 0, depth, np.where(alpha < 0.5, np.inf, -np.inf)).astype(np.float32)
-        return DepthViews(tuple(cameras), minimum_filter(d, size=(1, 3, 3), mode="nearest"))
-
-
-def seen_through(points: np.ndarray, views: DepthViews, margin: float) -> np.ndarray:
-    """[P] number of views whose observed depth lies more than ``margin`` beyond each point [P, 3]."""
-    count = np.zeros(len(points), dtype=np.int32)
-    for cam, beyond in zip(views.cameras, views.beyond):
-        w2c = cam.w2c
-        pc = points @ w2c[:3, :3].T + w2c[:3, 3]  # [P, 3] camera frame
-        z = pc[:, 2]
-        front = z > 1e-9
-        u = np.floor(cam.fx * pc[:, 0] / np.where(front, z, 1.0) + cam.cx).astype(np.int64)
-        v = np.floor(cam.fy * pc[:, 1] / np.where(front, z, 1.0) + cam.cy).astype(np.int64)
-        inside = front & (u >= 0) & (u < beyond.shape[1]) & (v >= 0) & (v < beyond.shape[0])
-        obs = np.full(len(points), -np.inf, dtype=np.float64)
-        obs[inside] = beyond[v[inside], u[inside]]
-        count += obs > z + margin
-    return count
+from gear.em.freespace import DepthViews, seen_through
+from gear.io.result import UNSEEN_ALPHA
 
 
 def _section(mesh, e: np.ndarray, at: float):
