@@ -107,8 +107,9 @@ def complete_prismatic(mesh, axis: np.ndarray, T_other: np.ndarray, views: tuple
     ``mesh``: the part's fused trimesh in the canonical frame; ``axis`` [3] its slide direction;
     ``T_other`` [4, 4] its motion canonical -> other state; ``views``: (canonical, other) observed
     depth; ``static_points`` [S, 3] the static part's canonical surfel centres (bounds the sweep);
-    ``scale`` the bounding diagonal; ``voxel`` the TSDF voxel. Returns (mesh, record): the completed
-    mesh (the input when nothing was added) and what was done in each direction."""
+    ``scale`` the bounding diagonal; ``voxel`` the TSDF voxel; ``s`` gear.mesh.MeshSettings (its
+    ``complete_*`` fields). Returns (mesh, record): the completed mesh (the input when nothing was
+    added) and what was done in each direction."""
     import trimesh
 
     axis = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
