@@ -155,8 +155,8 @@ def em_stage(scene, g: list, init, s: EMSettings, degraded: list, say):
 
 
 def depth_views(scene, init) -> tuple:
-    """Free-space queries (gear.em.freespace.DepthViews) on the train depth of (canonical, other) state."""
-    from gear.em.freespace import DepthViews
+    """Free-space queries (gear.freespace.DepthViews) on the train depth of (canonical, other) state."""
+    from gear.freespace import DepthViews
 
     c = init.canonical
     return tuple(DepthViews.from_views(st.train.cameras, st.train.depth, st.train.alpha)

@@ -135,7 +135,7 @@ def depth_views_of(meshes, cams):
     """Ray-cast z-depth [N, H, W] and alpha of the union of ``meshes`` from each camera."""
     import open3d as o3d
 
-    from gear.em.freespace import DepthViews
+    from gear.freespace import DepthViews
 
     scene = o3d.t.geometry.RaycastingScene()
     for m in meshes:

@@ -6,7 +6,7 @@ import pytest
 import trimesh
 
 from _surfel_helpers import box_between as _box, depth_views_of as _depth_views, ring_cameras
-from gear.em.freespace import seen_through
+from gear.freespace import seen_through
 from gear.mesh.complete import complete_prismatic
 from gear.mesh.tsdf import MeshSettings
 from gear.metrics import mesh_chamfer

@@ -391,27 +391,3 @@ def test_coacd_export_of_a_procedural_object_simulates(tmp_path):
     for path in (paths.scene_xml, paths.urdf):
         assert _mujoco_step(path, obj) < 0.05
 
-
-def test_unseen_faces_go_to_collision_and_inertia_not_to_the_visual_mesh(tmp_path):
-    """A part whose back half is marked never seen (alpha 0, gear.mesh.complete's sweep): its visual
-    mesh is the seen half only; its collision hull and mass span the whole part."""
-    import trimesh
-
-    from gear.io.result import UNSEEN_ALPHA
-    from twin.model import ArticulatedObject, Joint, Part
-
-    box = trimesh.creation.box(bounds=[[-0.2, -0.3, 0.05], [0.2, 0.3, 0.25]]).subdivide().subdivide()
-    cols = np.full((len(box.vertices), 4), 180, np.uint8)
-    cols[box.vertices[:, 1] > 0.05, 3] = UNSEEN_ALPHA  # y > 0.05: inside the carcass in both states
-    box.visual = trimesh.visual.ColorVisuals(box, vertex_colors=cols)
-    base = trimesh.creation.box(bounds=[[-0.3, -0.4, 0], [0.3, 0.4, 0.04]])
-    j = Joint("slide", "prismatic", 0, 1, np.array([0, -1.0, 0]), np.array([0, 0, 0.15]), (0.0, 0.2),
-              {"start": 0.0, "end": 0.2})
-    obj = ArticulatedObject("drawer", (Part("base", base), Part("drawer", box)), (j,))
-    paths = export(obj, str(tmp_path / "drawer"), ExportSettings(collision="convex_hull"))
-    rep = paths.report["parts"]["drawer"]
-    vis = trimesh.util.concatenate([trimesh.load(os.path.join(paths.assets_dir, f), force="mesh")
-                                    for f in rep["visual_files"]])
-    hull = trimesh.load(os.path.join(paths.assets_dir, "drawer_collision_0.obj"), force="mesh")
-    assert np.ptp(vis.vertices[:, 1]) < 0.4 and np.ptp(hull.vertices[:, 1]) == pytest.approx(0.6, abs=1e-3)
-    assert any("never seen" in n for n in paths.report["notes"])

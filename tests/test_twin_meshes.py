@@ -1,5 +1,6 @@
 """twin.meshes: decimation to a face budget keeping uv / colours, vertex-colour baking, OBJ writing,
-and that MuJoCo renders the written textures the right way up."""
+that MuJoCo renders the written textures the right way up, and that faces marked unseen go to
+collision and inertia but not to the exported visual mesh."""
 from __future__ import annotations
 
 import os
@@ -113,3 +114,30 @@ def test_mujoco_renders_written_obj_texture_upright(tmp_path, kind):
     upper, lower = rgb[h // 2 - 25: h // 2 - 10, 40:56].reshape(-1, 3), rgb[h // 2 + 10: h // 2 + 25, 40:56].reshape(-1, 3)
     assert (upper[:, 0] > 150).mean() > 0.9 and (upper[:, 2] < 80).mean() > 0.9
     assert (lower[:, 2] > 150).mean() > 0.9 and (lower[:, 0] < 80).mean() > 0.9
+
+
+def test_unseen_faces_go_to_collision_and_inertia_not_to_the_visual_mesh(tmp_path):
+    """A part whose back half is marked never seen (alpha 0, gear.mesh.complete's sweep): its visual
+    mesh is the seen half only; its collision hull and mass span the whole part."""
+    import trimesh
+
+    from gear.io.result import UNSEEN_ALPHA
+    from twin.model import ArticulatedObject, Joint, Part
+
+    box = trimesh.creation.box(bounds=[[-0.2, -0.3, 0.05], [0.2, 0.3, 0.25]]).subdivide().subdivide()
+    cols = np.full((len(box.vertices), 4), 180, np.uint8)
+    cols[box.vertices[:, 1] > 0.05, 3] = UNSEEN_ALPHA  # y > 0.05: inside the carcass in both states
+    box.visual = trimesh.visual.ColorVisuals(box, vertex_colors=cols)
+    base = trimesh.creation.box(bounds=[[-0.3, -0.4, 0], [0.3, 0.4, 0.04]])
+    j = Joint("slide", "prismatic", 0, 1, np.array([0, -1.0, 0]), np.array([0, 0, 0.15]), (0.0, 0.2),
+              {"start": 0.0, "end": 0.2})
+    obj = ArticulatedObject("drawer", (Part("base", base), Part("drawer", box)), (j,))
+    from twin.export import ExportSettings, export
+
+    paths = export(obj, str(tmp_path / "drawer"), ExportSettings(collision="convex_hull"))
+    rep = paths.report["parts"]["drawer"]
+    vis = trimesh.util.concatenate([trimesh.load(os.path.join(paths.assets_dir, f), force="mesh")
+                                    for f in rep["visual_files"]])
+    hull = trimesh.load(os.path.join(paths.assets_dir, "drawer_collision_0.obj"), force="mesh")
+    assert np.ptp(vis.vertices[:, 1]) < 0.4 and np.ptp(hull.vertices[:, 1]) == pytest.approx(0.6, abs=1e-3)
+    assert any("never seen" in n for n in paths.report["notes"])

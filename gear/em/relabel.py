@@ -1,7 +1,7 @@
 """Free-space relabel of the selected iterate's surfels (numpy + scipy).
 
 A surfel whose part's motion puts it, in the other state, where that state's cameras see through
-(gear.em.freespace) cannot belong to that part. Surfaces that one state hides get no render or depth
+(gear.freespace) cannot belong to that part. Surfaces that one state hides get no render or depth
 evidence for their label, so the E-step's smoothness can carry a neighbour's label onto them: the body
 of drawers_flush's top drawer took the middle drawer's (its 0.09 m pull put 70% of those surfels in
 seen-through space; the top drawer's own 0.137 m put none there). Such a surfel moves to the part,
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gear.em.freespace import DepthViews, seen_through
+from gear.freespace import DepthViews, seen_through
 
 
 def free_space_relabel(means: np.ndarray, labels: np.ndarray, transforms: np.ndarray, other: DepthViews,

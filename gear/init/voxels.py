@@ -130,21 +130,9 @@ def free_space(grid: VoxelGrid, views, margin: float, min_views: int, bounds: np
 
 
 def _free_votes(grid: VoxelGrid, views, margin: float) -> np.ndarray:
-    """[X, Y, Z] int32 number of views seeing through each voxel centre."""
+    """[X, Y, Z] int32 number of views seeing through each voxel centre (gear.freespace, pixel depth)."""
+    from gear.freespace import DepthViews, seen_through
+
     centers = grid.centers().reshape(-1, 3).astype(np.float32)  # [P, 3]
-    votes = np.zeros(len(centers), dtype=np.int32)
-    for cam, depth, alpha in zip(views.cameras, views.depth, views.alpha):
-        w2c = cam.w2c.astype(np.float32)
-        pc = centers @ w2c[:3, :3].T + w2c[:3, 3]  # [P, 3] camera frame
-        z = pc[:, 2]
-        front = z > 1e-9
-        u = np.full(len(z), -1, dtype=np.int64)
-        v = np.full(len(z), -1, dtype=np.int64)
-        u[front] = np.floor(pc[front, 0] / z[front] * cam.fx + cam.cx).astype(np.int64)
-        v[front] = np.floor(pc[front, 1] / z[front] * cam.fy + cam.cy).astype(np.int64)
-        ok = front & (u >= 0) & (u < depth.shape[1]) & (v >= 0) & (v < depth.shape[0])
-        d = depth[v[ok], u[ok]]
-        a = alpha[v[ok], u[ok]]
-        seen = (a < 0.5) | ((d > 0) & (z[ok] < d - margin))
-        votes[np.flatnonzero(ok)[seen]] += 1
-    return votes.reshape(grid.shape)
+    observed = DepthViews.from_views(views.cameras, views.depth, views.alpha, edge_px=0)
+    return seen_through(centers, observed, margin).reshape(grid.shape)

@@ -10,7 +10,7 @@ the axis. It then closes the sweep with a cap (the convex hull of the cross-sect
 
 Slices within the margin of the seen end are not tested (rays graze the part's own edge there).
 The sweep stops at the first of ``complete_free_run`` consecutive slices that each have more than
-``complete_free_frac`` of their points seen through (gear.em.freespace) by at least
+``complete_free_frac`` of their points seen through (gear.freespace) by at least
 ``complete_free_views`` views of either state. Both directions along the axis are tried; towards the
 front the first slice is already in free space, so nothing is added there. A part that is fully seen
 in one state (a sliding panel, a tray pulled all the way out) is left as it is for the same reason.
@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gear.em.freespace import DepthViews, seen_through
+from gear.freespace import DepthViews, seen_through
 from gear.io.result import UNSEEN_ALPHA
 
 
@@ -56,15 +56,13 @@ def _pick_section(mesh, e: np.ndarray, voxel: float, s):
     if n < 3:
         return None
     at = u_end - voxel * np.arange(1, n + 1)
-    lengths = np.zeros(n)
-    for i, a in enumerate(at):
-        seg = _section(mesh, e, a)
-        lengths[i] = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1).sum() if len(seg) else 0.0
+    sections = [_section(mesh, e, a) for a in at]  # [n] x [M, 2, 3]
+    lengths = np.array([np.linalg.norm(g[:, 1] - g[:, 0], axis=1).sum() if len(g) else 0.0 for g in sections])
     ref = float(np.median(lengths))
     if ref <= 0:
         return None
     i = int(np.argmax(lengths >= s.complete_section_frac * ref))
-    return float(at[i]), _section(mesh, e, float(at[i])), u_end
+    return float(at[i]), sections[i], u_end
 
 
 def _sweep_mesh(segments: np.ndarray, e: np.ndarray, length: float, colors_from):
