@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gear.maths import geodesic, line_angle, rotation_matrix, unit
+
 log = logging.getLogger(__name__)
 
 CD_SCALE = 1000.0
@@ -46,15 +48,12 @@ class JointMotion:
 
 
 def _unit(v) -> np.ndarray:
-    v = np.asarray(v, dtype=np.float64).reshape(3)
-    return v / np.linalg.norm(v)
+    return unit(np.asarray(v, dtype=np.float64).reshape(3))
 
 
 def axis_angle_deg(d_a, d_b) -> float:
     """Angle between two axis directions ignoring sign: min(theta, 180 - theta) in degrees."""
-    c = float(np.clip(np.dot(_unit(d_a), _unit(d_b)), -1.0, 1.0))
-    theta = float(np.degrees(np.arccos(c)))
-    return min(theta, 180.0 - theta)
+    return float(np.degrees(line_angle(d_a, d_b)))
 
 
 def line_distance(o_a, d_a, o_b, d_b) -> float:
@@ -73,17 +72,9 @@ def axis_pos(o_a, d_a, o_b, d_b) -> float:
     return 10.0 * line_distance(o_a, d_a, o_b, d_b)
 
 
-def rotation_about(axis, angle: float) -> np.ndarray:
-    """[3, 3] rotation by ``angle`` radians about ``axis`` (right-hand rule, Rodrigues)."""
-    a = _unit(axis)
-    K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
-
-
 def geodesic_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
     """Geodesic angle in degrees between two rotations: arccos((tr(R_a R_b^T) - 1) / 2)."""
-    c = (np.trace(np.asarray(R_a) @ np.asarray(R_b).T) - 1.0) * 0.5
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+    return float(np.degrees(geodesic(R_a, R_b)))
 
 
 def joint_errors(pred: JointMotion, gt: JointMotion) -> dict:
@@ -93,7 +84,7 @@ def joint_errors(pred: JointMotion, gt: JointMotion) -> dict:
     ang = axis_angle_deg(pred.axis, gt.axis)
     if gt.type == "revolute":
         pos = axis_pos(pred.origin, pred.axis, gt.origin, gt.axis)
-        geo = geodesic_deg(rotation_about(pred.axis, pred.motion), rotation_about(gt.axis, gt.motion))
+        geo = geodesic_deg(rotation_matrix(pred.axis, pred.motion), rotation_matrix(gt.axis, gt.motion))
         return {"axis_ang": ang, "axis_pos": pos, "geo_dist": geo}
     geo = float(np.linalg.norm(pred.motion * _unit(pred.axis) - gt.motion * _unit(gt.axis)))
     return {"axis_ang": ang, "axis_pos": None, "geo_dist": geo}

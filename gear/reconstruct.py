@@ -15,30 +15,21 @@ import numpy as np
 import torch
 
 from gear.em.settings import EMSettings
+from gear.init.settings import InitSettings
+from gear.maths import joint_from_transform, object_scale
 from gear.mesh.tsdf import MeshSettings
+from gear.recon.fit import ReconSettings
 
 log = logging.getLogger(__name__)
 
 
-def _recon_settings_cls():
-    from gear.recon import ReconSettings
-
-    return ReconSettings
-
-
-def _init_settings_cls():
-    from gear.init import InitSettings
-
-    return InitSettings
-
-
 @dataclass(frozen=True)
 class PipelineSettings:
-    """All stage settings of one reconstruction (presets fill them, see gear.config)."""
+    """All stage settings of one reconstruction (presets fill them: gear_twin.config)."""
 
-    recon: object
+    recon: ReconSettings = field(default_factory=ReconSettings)
     """gear.recon.ReconSettings (per-state surfel fit)."""
-    init: object
+    init: InitSettings = field(default_factory=InitSettings)
     """gear.init.InitSettings (coarse init)."""
     em: EMSettings = field(default_factory=EMSettings)
     """gear.em.EMSettings."""
@@ -47,32 +38,6 @@ class PipelineSettings:
 
     def to_dict(self) -> dict:
         return {k: dataclasses.asdict(getattr(self, k)) for k in ("recon", "init", "em", "mesh")}
-
-
-def pipeline_settings(preset: str | None = "fast", overrides: dict | None = None, seed: int | None = None) -> PipelineSettings:
-    """Settings from a preset (name or TOML path) plus ``--set``-style overrides ({section: {field: v}});
-    ``seed`` sets every stage's seed field that exists."""
-    from gear.config import apply_overrides, load_preset, merge
-
-    table = merge(load_preset(preset) if preset else {}, overrides or {})
-    known = {"recon", "init", "em", "mesh", "export", "check"}
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise ValueError(f"unknown settings section(s) {unknown}; known: {sorted(known)}")
-    out = {}
-    for name, cls in (("recon", _recon_settings_cls()), ("init", _init_settings_cls()), ("em", EMSettings),
-                      ("mesh", MeshSettings)):
-        st = apply_overrides(cls(), table.get(name))
-        if seed is not None and "seed" in {f.name for f in dataclasses.fields(st)}:
-            st = dataclasses.replace(st, seed=int(seed))
-        out[name] = st
-    return PipelineSettings(**out)
-
-
-def object_scale(points: np.ndarray) -> float:
-    """Bounding diagonal of a point set, robust to a few stray points (0.1 / 99.9 percentiles)."""
-    lo, hi = np.percentile(points, 0.1, axis=0), np.percentile(points, 99.9, axis=0)
-    return float(np.linalg.norm(hi - lo))
 
 
 class _Timer:
@@ -167,7 +132,6 @@ def joints_stage(scene, g: list, init, em, prep, s: EMSettings, degraded: list, 
     """Joints of the selected iterate; parts with too few surfels are dropped (recorded). With ``views``
     (``depth_views``) the labels first get the free-space relabel (gear.em.relabel)."""
     from gear.em.dualquat import dq_to_matrix
-    from gear.em.joints import extract_joint, joint_motion
     from gear.io.result import JointResult, PartResult
 
     labels = em.labels.numpy()
@@ -192,11 +156,12 @@ def joints_stage(scene, g: list, init, em, prep, s: EMSettings, degraded: list, 
     joints, transforms, residuals = [], [np.eye(4)], {}
     for new_k, k in enumerate(keep[1:], start=1):
         T_raw = dq_to_matrix(em.dqs[k].double()).numpy()
-        est = extract_joint(T_raw, means[new_labels == new_k].mean(0), s.prismatic_threshold_deg, em.joint_types[k])
+        est = joint_from_transform(T_raw, means[new_labels == new_k].mean(0), np.radians(s.prismatic_threshold_deg),
+                                   em.joint_types[k])
         # The result claims a 1-DoF joint: its motion is the joint's own (a revolute joint cannot slide
         # along its axis, a prismatic one cannot turn). What the raw EM motion had beyond that is evidence.
-        T = joint_motion(est)
-        residuals[f"dynamic_{new_k}"] = {"screw": float(est.screw), "raw_rotation_deg": float(est.rotation_deg),
+        T = est.transform()
+        residuals[f"dynamic_{new_k}"] = {"screw": float(est.screw), "raw_rotation_deg": float(np.degrees(est.rotation)),
                                          "raw_transform": T_raw.tolist()}
         joints.append(JointResult(part=new_k, type=est.type, axis=tuple(map(float, est.axis)),
                                   origin=tuple(map(float, est.origin)), state_values={canon: 0.0, other: float(est.amount)},

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gear.maths import joint_transform, rotation_angle
+
 
 @dataclass(frozen=True)
 class RefJoint:
@@ -54,22 +56,6 @@ def pose(pos, quat_wxyz) -> np.ndarray:
     return T
 
 
-def screw(jtype: str, axis: np.ndarray, origin: np.ndarray, q: float) -> np.ndarray:
-    """[4, 4] world motion of a joint at value q (revolute: about the line (origin, axis); prismatic: along axis)."""
-    a = np.asarray(axis, dtype=np.float64)
-    a = a / np.linalg.norm(a)
-    T = np.eye(4)
-    if jtype == "prismatic":
-        T[:3, 3] = q * a
-        return T
-    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    R = np.eye(3) + np.sin(q) * K + (1 - np.cos(q)) * (K @ K)
-    o = np.asarray(origin, dtype=np.float64)
-    T[:3, :3] = R
-    T[:3, 3] = o - R @ o
-    return T
-
-
 def chain_motions(joints: list[RefJoint], q: dict[str, float]) -> dict[str, np.ndarray]:
     """Link name -> [4, 4] world motion from q = 0 to joint values ``q``, composed down the tree."""
     by_child = {j.child: j for j in joints}
@@ -82,7 +68,7 @@ def chain_motions(joints: list[RefJoint], q: dict[str, float]) -> dict[str, np.n
             raise ValueError(f"kinematic loop at link {link!r}")
         if link not in out:
             j = by_child[link]
-            out[link] = resolve(j.parent, depth + 1) @ screw(j.type, j.axis, j.origin, q.get(j.name, 0.0))
+            out[link] = resolve(j.parent, depth + 1) @ joint_transform(j.type, j.axis, j.origin, q.get(j.name, 0.0))
         return out[link]
 
     for j in joints:
@@ -95,19 +81,12 @@ def motion_between(X_a: np.ndarray, X_b: np.ndarray) -> np.ndarray:
     return X_b @ inv(X_a)
 
 
-def rotation_angle_deg(R: np.ndarray) -> float:
-    """Angle of a rotation matrix in degrees (robust near 0 and 180)."""
-    c = (np.trace(R[:3, :3]) - 1.0) / 2.0
-    s = np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2.0
-    return float(np.degrees(np.arctan2(s, np.clip(c, -1.0, 1.0))))
-
-
 def motion_error(M: np.ndarray, M_ref: np.ndarray, centre: np.ndarray) -> tuple[float, float]:
     """(rotation error deg, translation error scene units) between two world motions of a link whose
     centre (in the common start configuration) is ``centre`` [3]."""
     E = M @ inv(M_ref)
     p = M_ref[:3, :3] @ centre + M_ref[:3, 3]  # where the reference puts the centre
-    return rotation_angle_deg(E), float(np.linalg.norm(E[:3, :3] @ p + E[:3, 3] - p))
+    return float(np.degrees(rotation_angle(E))), float(np.linalg.norm(E[:3, :3] @ p + E[:3, 3] - p))
 
 
 def screw_pitch(M: np.ndarray) -> float:

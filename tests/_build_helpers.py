@@ -17,8 +17,8 @@ CUT = [f"--set={kv}" for kv in (
 def tiny_scene(tmp_path_factory, name: str = "cabinet_door", static: bool = False) -> str:
     """Synthesize (once per session) a tiny two-state capture of ``name``; ``static``: both states at the
     start value (nothing moves). Returns its folder (treat as read-only: copy before modifying)."""
-    from sim_checks.synth import SynthSettings, synthesize
-    from twin import procedural
+    from benchgen.synth import SynthSettings, synthesize
+    from benchgen import procedural
 
     root = os.path.join(str(tmp_path_factory.getbasetemp()), f"tiny_{name}{'_static' if static else ''}")
     if os.path.isfile(os.path.join(root, "transforms_train_end.json")):

@@ -1,5 +1,7 @@
 """Shared helpers for EM / mesh tests: surfels sampled on a known mesh, cameras on a sphere."""
 import numpy as np
+
+from gear.maths import rotation_about_line
 import torch
 
 
@@ -51,12 +53,8 @@ def textured_colors(points: np.ndarray, base) -> np.ndarray:
 
 
 def rotation_about(axis, angle, pivot):
-    from scipy.spatial.transform import Rotation
-
-    T = np.eye(4)
-    R = Rotation.from_rotvec(angle * np.asarray(axis, float) / np.linalg.norm(axis)).as_matrix()
-    T[:3, :3], T[:3, 3] = R, np.asarray(pivot) - R @ np.asarray(pivot)
-    return T
+    """[4, 4] turn by ``angle`` radians about the line (pivot, axis)."""
+    return rotation_about_line(axis, pivot, angle)
 
 
 def toy_cabinet(n_static=2500, n_door=1200, seed=0):

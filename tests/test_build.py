@@ -23,7 +23,7 @@ def build_args(scene: str, out: str, *extra: str) -> list[str]:
 
 
 def invoke(args):
-    from gear.cli import app
+    from gear_twin.cli import app
 
     return CliRunner().invoke(app, args)
 
@@ -129,7 +129,7 @@ def test_report_html_is_complete(built):
 
 def test_axis_overlay_projects_the_joint(built):
     """The axis drawn in the report lies where the camera sees the ground-truth hinge."""
-    from gear.cli.build_report import clip_segment, project
+    from gear_twin.report import clip_segment, project
     from gear.io import load_scene
 
     scene, out, _ = built
@@ -146,7 +146,7 @@ def test_axis_overlay_projects_the_joint(built):
 
 def test_settings_toml_repeats_the_run(built):
     """settings.toml is a preset holding every effective field: loading it gives the same settings."""
-    from gear.cli.build import resolve_settings
+    from gear_twin.cli.build import resolve_settings
 
     _, out, _ = built
     saved = json.load(open(os.path.join(out, "settings.json")))
@@ -159,7 +159,7 @@ def test_export_is_deterministic(built, tmp_path):
     """Cheap determinism check: re-exporting the built result gives byte-identical URDF / MJCF."""
     from twin.export import export
     from twin.from_result import result_to_object
-    from gear.cli.build import resolve_settings
+    from gear_twin.cli.build import resolve_settings
     from gear.io.result import load_result
 
     _, out, _ = built
@@ -230,7 +230,7 @@ def test_view_serves_the_built_asset(built):
     pytest.importorskip("viser")
     import socket
 
-    from gear.cli.view import _state_values, serve
+    from gear_twin.cli.view import _state_values, serve
 
     _, out, _ = built
     with socket.socket() as s:

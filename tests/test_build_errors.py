@@ -42,7 +42,7 @@ def no_heavy_work(monkeypatch):
 
 
 def run(args):
-    from gear.cli import app
+    from gear_twin.cli import app
 
     return CliRunner().invoke(app, ["build", *map(str, args)])
 
@@ -188,7 +188,7 @@ def test_interrupt_leaves_nothing(scene, tmp_path, monkeypatch):
 def test_view_without_viser_gives_install_hint(tmp_path, monkeypatch):
     import sys
 
-    from gear.cli import app
+    from gear_twin.cli import app
 
     urdf = tmp_path / "asset.urdf"
     urdf.write_text("<robot name='a'><link name='base'/></robot>")
@@ -218,7 +218,7 @@ def test_device_cuda(scene, existing_out, monkeypatch, no_heavy_work):
     and the others are recorded as running on the CPU."""
     import torch
 
-    from gear.cli.build import resolve_settings
+    from gear_twin.cli.build import resolve_settings
 
     if not torch.cuda.is_available():
         assert_input_error(build_bad(scene, existing_out, "--device", "cuda"), "no CUDA device")

@@ -6,8 +6,8 @@ import trimesh
 
 from gear.io import load_scene
 from gear.io.gt import load_gt
-from sim_checks.synth import SynthSettings, synthesize
-from twin import procedural
+from benchgen.synth import SynthSettings, synthesize
+from benchgen import procedural
 
 
 def backprojected_points(views, rng, n=1500):
@@ -45,7 +45,7 @@ def test_backprojected_depth_lands_on_gt_mesh(name, tmp_path):
 def test_depth_is_z_depth_not_ray_length(tmp_path):
     """A wall seen head-on has constant z-depth across the image (ray length would grow to the corners)."""
     from sim_checks.render import render_asset
-    from sim_checks.synth import look_at
+    from benchgen.synth import look_at
     from gear.io.types import Camera
     from twin.export import ExportSettings, export
 
@@ -85,7 +85,7 @@ def test_refuses_cameras_mujoco_cannot_reproduce():
 
 def test_recentred_asset_renders_the_same_from_capture_cameras(tmp_path):
     from sim_checks.render import render_asset
-    from sim_checks.synth import bounding_sphere, sphere_cameras
+    from benchgen.synth import bounding_sphere, sphere_cameras
     from twin.export import ExportSettings, export
 
     obj = procedural.make("drawer", seed=3)

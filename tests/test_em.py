@@ -7,7 +7,7 @@ import torch
 
 from _surfel_helpers import rotation_about, toy_cabinet_scene
 from gear.em.dualquat import dq_from_matrix, dq_to_matrix
-from gear.em.joints import extract_joint
+from gear.maths import joint_from_transform
 from gear.em.mstep import classify_parts, project_motions
 from gear.em.prepare import prepare_em
 from gear.em.schedule import EMInputs, _Appearance, _phases, run_em
@@ -48,7 +48,7 @@ def test_em_recovers_door_motion_and_repairs_labels(toy):
     assert _rot_err_deg(T0, T_gt) > 4.9
     assert _rot_err_deg(T, T_gt) < 0.5
     assert out.joint_types[1] == "revolute"
-    j = extract_joint(T, g0.means.numpy()[labels == 1].mean(0))
+    j = joint_from_transform(T, g0.means.numpy()[labels == 1].mean(0))
     assert abs(abs(j.axis[2]) - 1) < 1e-3 and abs(np.degrees(j.amount) - 60.0) < 0.5
     acc0, acc = (lab0 == labels).mean(), (out.labels.numpy() == labels).mean()
     assert acc > acc0 + 0.02, (acc0, acc)

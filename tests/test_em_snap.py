@@ -8,8 +8,7 @@ from scipy.spatial import cKDTree
 
 from gear.em.icp import DepthCloud
 from gear.em.snap import fit_on_axis, nearest_direction, snap_joints, static_frame
-from gear.em.joints import extract_joint
-from gear.init.planes import rotation_about_line
+from gear.maths import JointFit, joint_from_transform, rotation_about_line
 
 SETTINGS = SimpleNamespace(axis_snap_deg=15.0, axis_snap_rmse_tol=0.25, axis_snap_min_common=0.5,
                            axis_snap_loss_tol=0.05, icp_radii=(0.02, 0.01, 0.005), icp_iters=15,
@@ -77,7 +76,7 @@ def test_drifted_axis_is_aligned_at_any_scale():
         T_free = _tilt(T_true, 0.4, center)
         T, rec = snap_joints(src, src_n, labels, np.stack([np.eye(4), T_free]), (None, "revolute"), cloud,
                              1.5 * scale, SETTINGS, lambda Ts: 1.0)
-        est = extract_joint(T[1], center, 10.0, "revolute")
+        est = joint_from_transform(T[1], center, np.radians(10.0), "revolute")
         assert rec["parts"][0]["accepted"], rec
         assert np.degrees(np.arccos(min(1.0, abs(est.axis @ axis)))) < 0.02
         assert abs(np.degrees(est.amount) - 60.0) < 0.05
@@ -108,9 +107,7 @@ def test_fit_on_axis_prismatic_distance():
     shift = np.array([0.0, -0.2, 0.0])  # the other state: the body pulled out along -y (as a "drawer")
     moved = src[labels == 0] + shift
     c2 = DepthCloud(moved, src_n[labels == 0], cKDTree(moved), cloud.spacing, None)
-    from gear.em.joints import JointEstimate
-
-    est = JointEstimate("prismatic", np.array([0.01, -1.0, 0.0]) / np.linalg.norm([0.01, -1.0, 0.0]),
+    est = JointFit("prismatic", np.array([0.01, -1.0, 0.0]) / np.linalg.norm([0.01, -1.0, 0.0]),
                         np.zeros(3), 0.19, 0.0, 0.0)
     out = fit_on_axis(src[labels == 0], src_n[labels == 0], c2, est, np.array([0.0, -1.0, 0.0]), 1.5,
                       (0.05, 0.02, 0.01))

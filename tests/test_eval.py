@@ -12,7 +12,8 @@ from typer.testing import CliRunner
 
 from gear.io import GTJoint, load_gt, save_gt
 from gear.io.result import ArticulationResult, JointResult, PartResult, mesh_relpath, save_result
-from gear.metrics import evaluate, rotation_about
+from gear.maths import rotation_matrix as rotation_about
+from gear.metrics import evaluate
 
 SAMPLES = 2000  # keep the tests fast; the CD definition does not depend on it
 
@@ -145,7 +146,7 @@ def test_missing_mesh_is_a_failure(obj_dir, tmp_path):
 
 
 def _invoke(args: list[str]):
-    from gear.cli import app
+    from gear_twin.cli import app
 
     if len(app.registered_commands) == 1 and app.registered_callback is None:  # typer collapses a 1-command app
         args = args[1:]

@@ -1,7 +1,7 @@
 """Coarse part / joint initialization (gear.init) against ground truth we generate.
 
 Unit tests run on synthetic point sets; the end-to-end tests synthesize procedural objects at low
-resolution (sim_checks.synth), back-project the train depth of both states and require the right
+resolution (benchgen.synth), back-project the train depth of both states and require the right
 number of movable parts without K and every initial axis within 10° of ground truth (matched as in
 gear.metrics)."""
 from __future__ import annotations
@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from gear.init import InitSettings, coarse_init
+from gear.maths import joint_from_transform, rotation_about_line, rotation_angle
 from gear.init import planes, registration, voxels
 from gear.init.clusters import components
 
@@ -39,13 +40,13 @@ def test_dynamic_sets_and_components():
 def test_plane_intersection_recovers_hinge():
     rng = np.random.default_rng(1)
     p0 = _plate(rng=rng) + [0.25, 0.0, 0.4]  # hinge line x=0, y=0 (vertical z axis)
-    T = planes.rotation_about_line(np.array([0.0, 0.0, 1.0]), np.zeros(3), np.radians(70))
+    T = rotation_about_line(np.array([0.0, 0.0, 1.0]), np.zeros(3), np.radians(70))
     p1 = p0 @ T[:3, :3].T + T[:3, 3]
     assert planes.fit_plane(p0).aspect > 3
     cands = planes.plane_hinge_candidates(p0, p1)
     best = min(cands, key=lambda C: np.abs(p0 @ C[:3, :3].T + C[:3, 3] - p1).max())
-    g = planes.joint_from_transform(best, p0.mean(0), 10.0)
-    assert g.type == "revolute" and abs(g.amount - 70) < 1.0
+    g = joint_from_transform(best, p0.mean(0), np.radians(10.0))
+    assert g.type == "revolute" and abs(np.degrees(g.amount) - 70) < 1.0
     assert abs(abs(g.axis[2]) - 1) < 1e-3 and np.linalg.norm(g.origin[:2]) < 0.02
     assert planes.plane_intersection(planes.fit_plane(p0), planes.fit_plane(p0 + [0, 0.3, 0])) is None
 
@@ -53,19 +54,19 @@ def test_plane_intersection_recovers_hinge():
 def test_joint_from_transform_types():
     T = np.eye(4)
     T[:3, 3] = [0.0, -0.2, 0.0]
-    g = planes.joint_from_transform(T, np.zeros(3), 10.0)
+    g = joint_from_transform(T, np.zeros(3), np.radians(10.0))
     assert g.type == "prismatic" and np.allclose(np.abs(g.axis), [0, 1, 0]) and abs(g.amount - 0.2) < 1e-12
-    R = planes.rotation_about_line(np.array([1.0, 0, 0]), np.array([0, 0.3, 0.1]), np.pi)  # a half turn
-    g = planes.joint_from_transform(R, np.array([0.0, 0.5, 0.1]), 10.0)
-    assert g.type == "revolute" and abs(g.amount - 180) < 1e-6
-    assert registration.rotation_angle(R[:3, :3]) > 179.9
+    R = rotation_about_line(np.array([1.0, 0, 0]), np.array([0, 0.3, 0.1]), np.pi)  # a half turn
+    g = joint_from_transform(R, np.array([0.0, 0.5, 0.1]), np.radians(10.0))
+    assert g.type == "revolute" and abs(np.degrees(g.amount) - 180) < 1e-6
+    assert np.degrees(rotation_angle(R)) > 179.9
     assert np.linalg.norm(np.cross(g.origin - [0, 0.3, 0.1], [1, 0, 0])) < 1e-9  # pivot on the axis
 
 
 def test_fft_search_finds_rotation_and_translation():
     rng = np.random.default_rng(2)
     src = np.concatenate([_plate(30, rng=rng), [[0.2, -0.05, 0.3]] * 30 + rng.normal(0, 0.01, (30, 3))])
-    T = planes.rotation_about_line(np.array([0.0, 0.0, 1.0]), np.array([0.3, 0.0, 0.0]), np.radians(60))
+    T = rotation_about_line(np.array([0.0, 0.0, 1.0]), np.array([0.3, 0.0, 0.0]), np.radians(60))
     dst = src @ T[:3, :3].T + T[:3, 3]
     grid = voxels.make_grid([src, dst], 0.03, 0.3)
     w = voxels.occupancy(grid, dst).astype(float)
@@ -73,7 +74,7 @@ def test_fft_search_finds_rotation_and_translation():
     best = registration.fft_search(src, w, grid, rots, 1)[0]
     err = np.linalg.norm(src @ best.T[:3, :3].T + best.T[:3, 3] - dst, axis=1).mean()
     assert err < 2 * grid.size, err
-    assert abs(registration.rotation_angle(best.T[:3, :3]) - 60) < 1e-6
+    assert abs(np.degrees(rotation_angle(best.T)) - 60) < 1e-6
 
 
 # --------------------------------------------------------------------------- end to end
@@ -82,7 +83,7 @@ def _synth_points(name, tmp_path, res=96, views=24):
     return (scene, [DepthPoints per state], gt)."""
     from gear.io import load_gt, load_scene
     from gear.recon.init_from_depth import fused_depth
-    from sim_checks.synth import SynthSettings, synthesize
+    from benchgen.synth import SynthSettings, synthesize
 
     out = str(tmp_path / name)
     # res=None: exactly the synth defaults (test views included: they change the train camera draw)

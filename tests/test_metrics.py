@@ -9,7 +9,8 @@ import pytest
 import trimesh
 
 from gear.metrics import (JointMotion, axis_angle_deg, axis_pos, chamfer_points, geodesic_deg, joint_errors,
-                          match_joints, mesh_chamfer, rotation_about)
+                          match_joints, mesh_chamfer)
+from gear.maths import rotation_matrix as rotation_about
 
 
 def _rev(axis, origin, motion) -> JointMotion:

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from twin import procedural
-from twin.textures import split_solids
+from benchgen import procedural
+from benchgen.textures import split_solids
 
 
 def _solids(obj, state):

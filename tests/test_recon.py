@@ -1,5 +1,5 @@
 """Per-state surfel reconstruction (gear.recon): losses, depth initialisation, fitting — against
-ground truth we generate (procedural objects rendered by sim_checks.synth)."""
+ground truth we generate (procedural objects rendered by benchgen.synth)."""
 from __future__ import annotations
 
 from dataclasses import replace
@@ -58,8 +58,8 @@ def test_render_loss_terms():
 def tiny_scene(tmp_path_factory):
     """cabinet_door at 64², 16 train + 3 test views, and its ground-truth object."""
     from gear.io import load_scene
-    from sim_checks.synth import SynthSettings, synthesize
-    from twin.procedural import make
+    from benchgen.synth import SynthSettings, synthesize
+    from benchgen.procedural import make
 
     out = str(tmp_path_factory.mktemp("recon") / "cabinet_door")
     synthesize("cabinet_door", out, SynthSettings(views=16, test_views=3, res=64))
@@ -104,9 +104,9 @@ def test_fit_state_improves_and_reports(tiny_scene):
 @pytest.mark.slow
 def test_fast_preset_cabinet_door_defaults(tmp_path):
     """Issue 4 'must show': cabinet_door at the synth defaults, fast preset, CPU."""
-    from gear.config import apply_overrides, load_preset
+    from gear_twin.config import apply_overrides, load_preset
     from gear.io import load_scene
-    from sim_checks.synth import SynthSettings, synthesize
+    from benchgen.synth import SynthSettings, synthesize
 
     out = str(tmp_path / "cd")
     synthesize("cabinet_door", out, SynthSettings())

@@ -9,7 +9,7 @@ import pytest
 
 @pytest.fixture(scope="module")
 def cabinet(tmp_path_factory):
-    from sim_checks.synth import SynthSettings, synthesize
+    from benchgen.synth import SynthSettings, synthesize
 
     out = str(tmp_path_factory.mktemp("rec") / "cabinet_door")
     synthesize("cabinet_door", out, SynthSettings(views=16, test_views=2, res=96, seed=0))
@@ -20,7 +20,8 @@ def test_cabinet_door_end_to_end(cabinet, tmp_path):
     from gear.io import load_scene
     from gear.io.gt import load_gt
     from gear.io.result import load_result, save_result
-    from gear.reconstruct import pipeline_settings, reconstruct
+    from gear.reconstruct import reconstruct
+    from gear_twin.config import pipeline_settings
 
     fast = {"recon": {"iterations": 40}, "em": {"iterations": 30, "alternate_every": 10, "classify_at": 10,
                                                 "resolution_scale": 1.0, "test_views": 2},
@@ -48,8 +49,9 @@ def test_drawer_end_to_end_completes_the_hidden_box(tmp_path_factory, tmp_path):
     depth (read here only), the completed mesh over 85% of it."""
     from gear.io import load_scene
     from gear.io.gt import load_gt
-    from gear.reconstruct import pipeline_settings, reconstruct
-    from sim_checks.synth import SynthSettings, synthesize
+    from gear.reconstruct import reconstruct
+    from gear_twin.config import pipeline_settings
+    from benchgen.synth import SynthSettings, synthesize
 
     data = str(tmp_path_factory.mktemp("rec") / "drawer")
     # 128 px / 24 views: at 96 px / 16 views the coarse init adds a spurious 128-surfel hinge part

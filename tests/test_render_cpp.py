@@ -83,7 +83,7 @@ def test_build_failure_is_reported_and_auto_falls_back(tmp_path, monkeypatch):
 def test_bench_render_cli_prints_a_row_per_configuration():
     from typer.testing import CliRunner
 
-    from gear.cli import app
+    from gear_twin.cli import app
 
     res = CliRunner().invoke(app, ["bench", "render", "--surfels", "200,400", "--res", "32", "--repeats", "1",
                                    "-b", "cpp"])

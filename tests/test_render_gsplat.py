@@ -7,7 +7,7 @@ import torch
 
 from gear.io.types import Camera
 from gear.render import render
-from gear.render.benchmark import sphere_scene
+from gear_twin.bench.render import sphere_scene
 
 gsplat_ok = torch.cuda.is_available()
 try:

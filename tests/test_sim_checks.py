@@ -23,7 +23,7 @@ ALL_OBJECTS = ("cabinet_door", "drawer", "laptop", "fridge", "oven", "washer", "
 
 
 def synth_capture(name: str, root) -> str:
-    from sim_checks.synth import SynthSettings, synthesize
+    from benchgen.synth import SynthSettings, synthesize
 
     out = os.path.join(root, f"obs_{name}")
     synthesize(name, out, SynthSettings(views=8, test_views=1, res=64, seed=0))
@@ -39,7 +39,7 @@ def export_gt(obj, out: str, **kw) -> str:
 
 @pytest.fixture(scope="module")
 def cabinet(tmp_path_factory):
-    from twin.procedural import make
+    from benchgen.procedural import make
 
     root = tmp_path_factory.mktemp("cabinet")
     obj = make("cabinet_door")
@@ -137,8 +137,8 @@ def _translated(obj, t):
 
 def test_drawer_gt_export_recentred_passes(tmp_path):
     """A recentred asset (frame moved off the capture's) is compared through export's world_from_capture."""
-    from sim_checks.synth import SynthSettings, synthesize
-    from twin.procedural import make
+    from benchgen.synth import SynthSettings, synthesize
+    from benchgen.procedural import make
 
     obj = _translated(make("drawer"), np.array([0.4, -0.3, 0.2]))
     obs = str(tmp_path / "obs")
@@ -152,7 +152,7 @@ def test_drawer_gt_export_recentred_passes(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ALL_OBJECTS)
 def test_every_procedural_gt_export_passes(name, tmp_path):
-    from twin.procedural import make
+    from benchgen.procedural import make
 
     obs = synth_capture(name, tmp_path)
     _assert_gt_pass(validate(export_gt(make(name), str(tmp_path / "asset")), obs, TIGHT))
@@ -162,7 +162,7 @@ def test_every_procedural_gt_export_passes(name, tmp_path):
 def test_gt_export_passes_defaults_against_a_realistic_noisy_capture(cabinet, tmp_path):
     """Depth noise growing with distance, edge dropout, 1 px mask jitter, camera-pose error, a lighting
     change: a perfect asset still passes the default thresholds at 256 px."""
-    from sim_checks.synth import SynthSettings, synthesize
+    from benchgen.synth import SynthSettings, synthesize
 
     _, _, asset, _ = cabinet
     obs = str(tmp_path / "noisy")
@@ -295,7 +295,7 @@ def test_unstable_joint_fails_physics(cabinet, tmp_path):
 def test_cli_check_exit_codes(cabinet, tmp_path):
     from typer.testing import CliRunner
 
-    from gear.cli import app
+    from gear_twin.cli import app
 
     _, obs, asset, _ = cabinet
     runner = CliRunner()

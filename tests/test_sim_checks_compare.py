@@ -6,18 +6,13 @@ import json
 import numpy as np
 import pytest
 
-from sim_checks.compare import (RefJoint, chain_motions, depth_mae, inv, motion_error, pose, rotation_angle_deg,
-                                screw, silhouette_iou)
+from gear.maths import joint_transform as screw
+from sim_checks.compare import RefJoint, chain_motions, depth_mae, inv, motion_error, pose, silhouette_iou
 from sim_checks.report import CheckReport, bound, flag, save_report
 
 
 def _rot(axis, deg):
     return screw("revolute", np.asarray(axis, float), np.zeros(3), np.radians(deg))
-
-
-@pytest.mark.parametrize("deg", [0.001, 1.0, 45.0, 179.9, 180.0])
-def test_rotation_angle_is_exact(deg):
-    assert rotation_angle_deg(_rot([1, 2, 3] / np.linalg.norm([1, 2, 3]), deg)) == pytest.approx(deg, abs=1e-7)
 
 
 def test_motion_error_rotation_and_centre_translation():
@@ -44,7 +39,7 @@ def test_pose_from_quaternion_matches_rotation():
 
 @pytest.mark.parametrize("name", ["fridge", "table_drawers"])
 def test_chain_motions_match_model_part_transforms(name):
-    from twin.procedural import make
+    from benchgen.procedural import make
 
     obj = make(name)
     joints = [RefJoint(j.name, j.type, obj.parts[j.parent].name, obj.parts[j.child].name, j.axis, j.origin)

@@ -2,7 +2,7 @@ import os
 
 import pytest
 
-from gear.cli._staging import check_writable, staged_dir
+from gear_twin.staging import check_writable, staged_dir
 from gear.errors import InputError
 
 

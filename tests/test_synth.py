@@ -10,10 +10,10 @@ from PIL import Image
 
 from gear.io import load_scene
 from gear.io.gt import load_gt
-from sim_checks import noise as N
+from benchgen import noise as N
 from sim_checks.render import RenderSettings, render_asset
-from sim_checks.synth import SynthSettings, synthesize
-from twin import procedural
+from benchgen.synth import SynthSettings, synthesize
+from benchgen import procedural
 
 
 @pytest.fixture(scope="module")
@@ -163,7 +163,7 @@ def test_metric_scale_scene_is_consistent(tmp_path):
 def test_cli(tmp_path):
     from typer.testing import CliRunner
 
-    from gear.cli import app
+    from gear_twin.cli import app
 
     runner = CliRunner()
     r = runner.invoke(app, ["synth", "--list"])

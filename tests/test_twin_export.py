@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from twin import procedural
+from benchgen import procedural
 from sim_checks.pybullet import capture_fds as sim_capture_fds
 from twin.export import ExportSettings, export
 

@@ -9,7 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from gear.io.result import ArticulationResult, JointResult, PartResult, mesh_relpath, save_result
-from twin import procedural
+from benchgen import procedural
 from twin.from_result import load_articulated
 
 
@@ -59,7 +59,7 @@ def test_load_articulated_recovers_q0_geometry_and_joints(result_dir):
 
 
 def _invoke(args):
-    from gear.cli import app
+    from gear_twin.cli import app
 
     if len(app.registered_commands) == 1 and app.registered_callback is None:
         args = args[1:]

@@ -86,7 +86,7 @@ def test_exported_inertial_matches_model(tmp_path):
     """A procedural door's MJCF inertial equals mass from volume × density and a physical tensor."""
     import mujoco
 
-    from twin import procedural
+    from benchgen import procedural
     from twin.export import ExportSettings, export
     from twin.meshes import solid_components
 

@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from gear.maths import joint_transform, object_scale, robust_bounds
+
 if TYPE_CHECKING:  # trimesh is a core dependency, imported lazily to keep `import twin` light
     import trimesh
 
@@ -58,18 +60,7 @@ class Joint:
 
     def transform(self, q: float) -> np.ndarray:
         """[4, 4] world-frame rigid motion applied to the child at joint value ``q``."""
-        a = np.asarray(self.axis, dtype=np.float64)
-        a = a / np.linalg.norm(a)
-        T = np.eye(4)
-        if self.type == "prismatic":
-            T[:3, 3] = q * a
-            return T
-        K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-        R = np.eye(3) + np.sin(q) * K + (1 - np.cos(q)) * (K @ K)  # Rodrigues
-        o = np.asarray(self.origin, dtype=np.float64)
-        T[:3, :3] = R
-        T[:3, 3] = o - R @ o
-        return T
+        return joint_transform(self.type, self.axis, self.origin, q)
 
 
 @dataclass(frozen=True)
@@ -129,13 +120,11 @@ class ArticulatedObject:
     def bounds(self, state: str | None = None) -> np.ndarray:
         """[2, 3] axis-aligned bounds of the whole object (at q = 0, or at a state)."""
         meshes = self.posed_meshes(state) if state else [p.mesh for p in self.parts]
-        pts = np.concatenate([m.vertices for m in meshes])
-        return np.stack([pts.min(0), pts.max(0)])
+        return robust_bounds(np.concatenate([m.vertices for m in meshes]), trim=0.0)  # a mesh has no strays
 
     def diagonal(self) -> float:
         """Length of the bounding-box diagonal at q = 0 (the object's size scale)."""
-        b = self.bounds()
-        return float(np.linalg.norm(b[1] - b[0]))
+        return object_scale(np.concatenate([p.mesh.vertices for p in self.parts]), trim=0.0)
 
     def validate(self) -> None:
         """Raise ValueError listing every structural problem at once."""

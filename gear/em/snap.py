@@ -19,7 +19,7 @@ import logging
 import numpy as np
 
 from gear.em.icp import DepthCloud, correspondences, match_radius, matched_residuals
-from gear.em.joints import JointEstimate, joint_motion
+from gear.maths import JointFit, joint_from_transform
 
 log = logging.getLogger(__name__)
 
@@ -117,7 +117,7 @@ def nearest_direction(axis: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray | 
     return dirs[k] * np.sign(cos[k]), ang
 
 
-def _on_axis(est: JointEstimate, d: np.ndarray, x: np.ndarray, basis: np.ndarray) -> JointEstimate:
+def _on_axis(est: JointFit, d: np.ndarray, x: np.ndarray, basis: np.ndarray) -> JointFit:
     """The joint with axis ``d`` and parameters x: revolute (angle, pivot offsets along basis[0], basis[1]),
     prismatic (distance,)."""
     if est.type == "prismatic":
@@ -151,8 +151,8 @@ def fits_as_well(fit: dict, rmse_tol: float, min_common: float) -> bool:
     return same_points or dominates
 
 
-def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: JointEstimate, d: np.ndarray,
-                scale: float, radii: tuple[float, ...], iters: int = 15) -> JointEstimate:
+def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: JointFit, d: np.ndarray,
+                scale: float, radii: tuple[float, ...], iters: int = 15) -> JointFit:
     """Gauss-Newton point-to-plane ICP of the joint's free parameters with its axis fixed to ``d`` [3].
     Radii are relative to ``scale`` (``gear.em.icp.match_radius``)."""
     d = d / np.linalg.norm(d)
@@ -163,10 +163,10 @@ def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: Join
     steps = np.array([1e-6 * scale] if est.type == "prismatic" else [1e-6, 1e-6 * scale, 1e-6 * scale])
     for rad in radii:
         radius = match_radius(cloud, rad, scale)
-        T = joint_motion(_on_axis(est, d, x, basis))
+        T = _on_axis(est, d, x, basis).transform()
         keep = cloud.visible(src @ T[:3, :3].T + T[:3, 3], radius)
         for _ in range(iters):
-            T = joint_motion(_on_axis(est, d, x, basis))
+            T = _on_axis(est, d, x, basis).transform()
             c = correspondences(src, src_n, cloud, T, radius, 0.5, keep)
             if c is None:
                 break
@@ -175,7 +175,7 @@ def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: Join
             for j in range(len(x)):
                 xj = x.copy()
                 xj[j] += steps[j]
-                Tj = joint_motion(_on_axis(est, d, xj, basis))
+                Tj = _on_axis(est, d, xj, basis).transform()
                 J[:, j] = ((src[ok] @ Tj[:3, :3].T + Tj[:3, 3] - p) * nq).sum(-1) / steps[j]
             H = (J * w[:, None]).T @ J
             dx = -np.linalg.lstsq(H, (J * w[:, None]).T @ r, rcond=None)[0]
@@ -194,8 +194,6 @@ def snap_joints(src: np.ndarray, src_n: np.ndarray, src_l: np.ndarray, transform
     types the joint type per part; ``heldout`` maps [K+1, 4, 4] motions to the held-out render loss.
     ``s`` is the EMSettings (axis_snap_*, icp_radii, icp_iters, prismatic_threshold_deg).
     Returns (transforms, record)."""
-    from gear.em.joints import extract_joint
-
     dirs, planes = static_frame(src[src_l == 0], cloud.spacing, src_n[src_l == 0])
     rec: dict = {"frame_planes": planes, "frame_directions": len(dirs), "parts": []}
     out = np.array(transforms, dtype=np.float64)
@@ -206,7 +204,7 @@ def snap_joints(src: np.ndarray, src_n: np.ndarray, src_l: np.ndarray, transform
         sel = src_l == k
         if types[k] is None or sel.sum() < 10:
             continue
-        est = extract_joint(out[k], src[sel].mean(0), s.prismatic_threshold_deg, types[k])
+        est = joint_from_transform(out[k], src[sel].mean(0), np.radians(s.prismatic_threshold_deg), types[k])
         d, ang = nearest_direction(est.axis, dirs)
         entry = {"part": k, "type": est.type, "angle_to_frame_deg": round(ang, 4), "accepted": False}
         rec["parts"].append(entry)
@@ -214,7 +212,7 @@ def snap_joints(src: np.ndarray, src_n: np.ndarray, src_l: np.ndarray, transform
             entry["reason"] = "no frame direction within the snap angle" if ang > 1e-6 else "already aligned"
             continue
         snapped = fit_on_axis(src[sel], src_n[sel], cloud, est, d, scale, s.icp_radii, s.icp_iters)
-        T_snap = joint_motion(snapped)
+        T_snap = snapped.transform()
         fit = compare_fits(src[sel], src_n[sel], cloud, out[k], T_snap, radius)
         trial = out.copy()
         trial[k] = T_snap

@@ -23,6 +23,7 @@ from gear.init import hypotheses as hyp
 from gear.init import colour, planes, registration, scoring, voxels
 from gear.init.clusters import components
 from gear.init.settings import InitSettings
+from gear.maths import joint_from_transform, robust_bounds
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +45,7 @@ class CoarseInit:
     origins: np.ndarray = field(repr=False)
     """[K, 3] a point on each axis (revolute pivot nearest the part centre)."""
     amounts: np.ndarray = field(repr=False)
-    """[K] motion amount: degrees (revolute) / scene units (prismatic)."""
+    """[K] motion amount: radians (revolute) / scene units (prismatic)."""
     voxel_size: float
     """Voxel edge used (scene units)."""
     evidence: dict
@@ -153,10 +154,10 @@ def coarse_init(points0, points1, num_parts: int | None = None, settings: InitSe
     """
     s = settings
     clouds = [as_cloud(points0, normals0, colors0), as_cloud(points1, normals1, colors1)]
-    b = voxels.robust_bounds(np.concatenate([c.points for c in clouds]))  # [2, 3]
+    b = robust_bounds(np.concatenate([c.points for c in clouds]), s.bounds_trim)  # [2, 3]
     diag = float(np.linalg.norm(b[1] - b[0]))
     v = s.voxel_frac * diag
-    grid = voxels.make_grid([c.points for c in clouds], v, s.pad_frac)
+    grid = voxels.make_grid([c.points for c in clouds], v, s.pad_frac, s.bounds_trim)
     occ = [voxels.occupancy(grid, c.points) for c in clouds]
     static, dyn0, dyn1 = voxels.dynamic_sets(occ[0], occ[1], s.dilation)
     dyn = [dyn0, dyn1]
@@ -299,7 +300,7 @@ def _assemble(canon, inverse, rows, vlabels, parts, centers, v, ev, s: InitSetti
     Ts, types, axes, origins, amounts = [], [], [], [], []
     for k, p in enumerate(parts, start=1):
         mine = np.concatenate([c[lab == k] for c, lab in zip(centers, vlabels)])
-        g = planes.joint_from_transform(p["T"], mine.mean(0), s.prismatic_below_deg)
+        g = joint_from_transform(p["T"], mine.mean(0), np.radians(s.prismatic_below_deg))
         Ts.append(p["T"])
         types.append(g.type)
         axes.append(g.axis)

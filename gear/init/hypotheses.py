@@ -10,6 +10,7 @@ from scipy import ndimage
 
 from gear.init import colour, planes, registration, scoring
 from gear.init.voxels import VoxelGrid
+from gear.maths import joint_from_transform, rotation_about_line, rotation_angle
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,11 @@ class SearchContext:
     """[3] candidate joint axis directions (world + the static body's principal axes)."""
     colour_support: object = field(default=None, repr=False)
     """gear.init.colour.ColourSupport when both states have colours (colour-gated search weights)."""
+
+
+def _degrees(T: np.ndarray) -> float:
+    """Rotation angle of a motion in degrees (the unit of the InitSettings thresholds)."""
+    return float(np.degrees(rotation_angle(T)))
 
 
 def coarse_grid(grid: VoxelGrid, factor: int) -> VoxelGrid:
@@ -71,10 +77,9 @@ def overlap_weights(occ_o, dyn_o, both, free_o, s) -> np.ndarray:
 def hinge_ok(ctx: SearchContext, T: np.ndarray) -> bool:
     """False for a revolute motion whose axis line passes nowhere near the observed object."""
     s = ctx.settings
-    R = T[:3, :3]
-    if registration.rotation_angle(R) < s.prismatic_below_deg:
+    if _degrees(T) < s.prismatic_below_deg:
         return True
-    g = planes.joint_from_transform(T, ctx.grid.origin + 0.5 * ctx.grid.size * np.asarray(ctx.grid.shape), 0.0)
+    g = joint_from_transform(T, ctx.grid.origin + 0.5 * ctx.grid.size * np.asarray(ctx.grid.shape), 0.0)
     n = int(np.linalg.norm(np.asarray(ctx.grid.shape))) * 2
     ts = (np.arange(-n, n + 1) * 0.5) * ctx.grid.size
     samples = g.origin + ts[:, None] * g.axis
@@ -150,7 +155,7 @@ def _variants(ctx: SearchContext, T, src: str, score, pts: np.ndarray, raw: np.n
         if Ta is not None:
             variants.append((local_search(Ta, score, v), sv + "+axis"))
     for Tv, sv in list(variants):
-        if not 0 < registration.rotation_angle(Tv[:3, :3]) < s.prismatic_below_deg:
+        if not 0 < _degrees(Tv) < s.prismatic_below_deg:
             continue
         snap = np.eye(4)  # same mean displacement, no rotation, then translation-only ICP
         t0 = (pts @ Tv[:3, :3].T + Tv[:3, 3] - pts).mean(0)
@@ -160,15 +165,15 @@ def _variants(ctx: SearchContext, T, src: str, score, pts: np.ndarray, raw: np.n
     # a small rotation is read as a prismatic joint, so it competes as the slide it will become
     # (a few-degree tilt can lay two flush fronts at different depths onto one plane)
     return [(Tv, sv) for Tv, sv in variants if hinge_ok(ctx, Tv)
-            and not 0 < registration.rotation_angle(Tv[:3, :3]) < s.prismatic_below_deg]
+            and not 0 < _degrees(Tv) < s.prismatic_below_deg]
 
 
 def revolute_projection(T: np.ndarray, prismatic_below_deg: float) -> np.ndarray:
     """A rotation hypothesis as a 1-DoF revolute motion: drop the translation along the rotation axis
     (a hinge does not screw). Small rotations (prismatic family) are returned unchanged."""
-    if registration.rotation_angle(T[:3, :3]) < prismatic_below_deg:
+    if _degrees(T) < prismatic_below_deg:
         return T
-    g = planes.joint_from_transform(T, np.zeros(3), prismatic_below_deg)
+    g = joint_from_transform(T, np.zeros(3), np.radians(prismatic_below_deg))
     out = T.copy()
     out[:3, 3] -= (out[:3, 3] @ g.axis) * g.axis
     return out
@@ -177,7 +182,7 @@ def revolute_projection(T: np.ndarray, prismatic_below_deg: float) -> np.ndarray
 def snap_to_axes(T: np.ndarray, axes: list, max_deg: float, center: np.ndarray, prismatic_below_deg: float):
     """``T`` with its joint axis replaced by the nearest of ``axes`` when within ``max_deg`` (same
     angle / pivot, or same slide length); None when no axis is that close or it already is one."""
-    g = planes.joint_from_transform(T, center, prismatic_below_deg)
+    g = joint_from_transform(T, center, np.radians(prismatic_below_deg))
     if not axes:
         return None
     cos = [abs(float(g.axis @ a)) for a in axes]
@@ -189,7 +194,7 @@ def snap_to_axes(T: np.ndarray, axes: list, max_deg: float, center: np.ndarray, 
     if g.type == "prismatic":
         out[:3, 3] = a * (T[:3, 3] @ a)
         return out
-    return planes.rotation_about_line(a, g.origin, np.radians(g.amount))
+    return rotation_about_line(a, g.origin, g.amount)
 
 
 def local_search(T, score, v: float, steps=(0.5, 0.25), max_rounds: int = 4):
@@ -197,8 +202,8 @@ def local_search(T, score, v: float, steps=(0.5, 0.25), max_rounds: int = 4):
     step, in voxels) by exact score."""
     best, T = score(T), T.copy()
     axis = None
-    if registration.rotation_angle(T[:3, :3]) >= 10.0:  # revolute: moves stay perpendicular to the axis
-        axis = planes.joint_from_transform(T, np.zeros(3), 0.0).axis
+    if _degrees(T) >= 10.0:  # revolute: moves stay perpendicular to the axis
+        axis = joint_from_transform(T, np.zeros(3), 0.0).axis
     offs26 = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)])
     offs6 = np.concatenate([np.eye(3), -np.eye(3)])
     for si, step in enumerate(steps):
@@ -228,12 +233,12 @@ def sweep_collisions(T: np.ndarray, pts: np.ndarray, static_tree, v: float, s) -
     A half-turn read as a slide, or a slab flipped about the wrong line, sweeps through the body."""
     if static_tree is None or len(pts) == 0:
         return np.zeros(len(pts), dtype=bool)
-    g = planes.joint_from_transform(T, pts.mean(0), s.prismatic_below_deg)
+    g = joint_from_transform(T, pts.mean(0), np.radians(s.prismatic_below_deg))
     if g.type == "prismatic":
         path = float(np.linalg.norm(T[:3, 3]))
     else:
         r = np.linalg.norm(np.cross(pts - g.origin, g.axis), axis=1).max()
-        path = np.radians(g.amount) * r
+        path = g.amount * r
     n = int(min(s.sweep_max_steps, max(2, np.ceil(path / (0.5 * v)))))
     exempt = static_tree.query(pts, k=1)[0] < v  # already touching the body (runners, hinge side)
     if g.type == "revolute":
@@ -244,7 +249,7 @@ def sweep_collisions(T: np.ndarray, pts: np.ndarray, static_tree, v: float, s) -
         if g.type == "prismatic":
             q = pts + lam * T[:3, 3]
         else:
-            Tl = planes.rotation_about_line(g.axis, g.origin, lam * np.radians(g.amount))
+            Tl = rotation_about_line(g.axis, g.origin, lam * g.amount)
             q = pts @ Tl[:3, :3].T + Tl[:3, 3]
         hit |= static_tree.query(q, k=1)[0] < s.sweep_clearance * v
     return hit & ~exempt

@@ -1,13 +1,12 @@
-"""Planar parts and joint guesses: PCA aspect ratio, plane fits, the rotation about the intersection
-line of a part's planes in the two states (the seed's structure-aware init), and joint parameters
-read off a rigid transform."""
+"""Planar parts: PCA aspect ratio, plane fits, and the rotation about the intersection line of a
+part's planes in the two states (the seed's structure-aware init)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from gear.init.registration import axis_angle_matrix, rotation_angle
+from gear.maths import rotation_about_line
 
 
 @dataclass(frozen=True)
@@ -45,15 +44,6 @@ def plane_intersection(p0: Plane, p1: Plane, min_angle_deg: float = 5.0):
     return d, np.linalg.solve(A, b)
 
 
-def rotation_about_line(direction: np.ndarray, point: np.ndarray, angle: float) -> np.ndarray:
-    """[4, 4] rotation by ``angle`` radians about the line (point, direction)."""
-    R = axis_angle_matrix(direction, angle)
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = point - R @ point
-    return T
-
-
 def plane_hinge_candidates(src: np.ndarray, dst: np.ndarray) -> list[np.ndarray]:
     """Rotations about the intersection line of the planes of ``src`` (canonical) and ``dst`` (other
     state) taking the first plane onto the second: both signs of the dihedral angle and its
@@ -65,37 +55,3 @@ def plane_hinge_candidates(src: np.ndarray, dst: np.ndarray) -> list[np.ndarray]
     d, o = line
     ang = float(np.arccos(np.clip(abs(p0.normal @ p1.normal), -1.0, 1.0)))
     return [rotation_about_line(d, o, a) for a in (ang, -ang, np.pi - ang, ang - np.pi)]
-
-
-@dataclass(frozen=True)
-class JointGuess:
-    """Joint parameters read off one rigid transform (canonical -> other)."""
-
-    type: str
-    """'revolute' or 'prismatic'."""
-    axis: np.ndarray
-    """[3] unit axis (revolute: rotation axis; prismatic: translation direction)."""
-    origin: np.ndarray
-    """[3] revolute: point on the axis closest to the part centre; prismatic: the part centre."""
-    amount: float
-    """Revolute: angle in degrees; prismatic: translation length in scene units."""
-
-
-def joint_from_transform(T: np.ndarray, center: np.ndarray, prismatic_below_deg: float) -> JointGuess:
-    """Revolute when the rotation angle is at least ``prismatic_below_deg`` degrees, else prismatic."""
-    R, t = T[:3, :3], T[:3, 3]
-    ang = rotation_angle(R)
-    if ang < prismatic_below_deg:
-        n = float(np.linalg.norm(t))
-        axis = t / n if n > 0 else np.array([0.0, 0.0, 1.0])
-        return JointGuess("prismatic", axis, np.asarray(center, dtype=np.float64), n)
-    w, V = np.linalg.eig(R)
-    axis = np.real(V[:, int(np.argmin(np.abs(w - 1.0)))])
-    axis = axis / np.linalg.norm(axis)
-    if np.abs(axis_angle_matrix(axis, np.radians(ang)) - R).max() > np.abs(axis_angle_matrix(-axis, np.radians(ang)) - R).max():
-        axis = -axis  # right-hand rule: T rotates by +amount about axis
-    # Pivot o solves (I - R) o = t on the plane ⟂ axis; choose the solution closest to the centre.
-    A = np.vstack([np.eye(3) - R, axis[None, :]])
-    b = np.concatenate([t, [axis @ center]])
-    origin = np.linalg.lstsq(A, b, rcond=None)[0]
-    return JointGuess("revolute", axis, origin, ang)

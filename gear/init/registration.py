@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gear.init.voxels import VoxelGrid
+from gear.maths import rotation_matrix
 
 log = logging.getLogger(__name__)
 
@@ -23,20 +24,6 @@ class Candidate:
     """[4, 4] canonical -> other transform."""
     score: float
     """Voxel-overlap score it was found with (higher is better)."""
-
-
-def axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
-    """[3, 3] rotation by ``angle`` radians about unit ``axis`` (Rodrigues)."""
-    a = np.asarray(axis, dtype=np.float64)
-    a = a / np.linalg.norm(a)
-    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * (K @ K)
-
-
-def rotation_angle(R: np.ndarray) -> float:
-    """Rotation angle of [3, 3] ``R`` in degrees, in [0, 180]."""
-    c = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    return float(np.degrees(np.arccos(c)))
 
 
 def unique_directions(dirs: list[np.ndarray], min_angle_deg: float) -> list[np.ndarray]:
@@ -62,7 +49,7 @@ def rotation_set(axes: list[np.ndarray], step_deg: float) -> list[np.ndarray]:
             ang = np.radians(k * 360.0 / n)
             if ang > np.pi + 1e-9:
                 ang -= 2 * np.pi
-            Rs.append(axis_angle_matrix(a, ang))
+            Rs.append(rotation_matrix(a, ang))
     return Rs
 
 

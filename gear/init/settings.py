@@ -52,6 +52,9 @@ class InitSettings:
     """Rounds of re-searching motions on the unexplained residual of explained components."""
     dilation: int = 1
     """Morphological dilation of the static set V0 ∩ V1, in voxels (seed: 1)."""
+    bounds_trim: float = 0.002
+    """Share of the points ignored on each side, per axis, when the object's bounds are measured
+    (``gear.maths.robust_bounds``): stray depth points must not set the voxel size."""
     pad_frac: float = 0.35
     """Grid padding on every side, fraction of the diagonal (room for FFT translations)."""
     min_cluster_frac: float = 0.002

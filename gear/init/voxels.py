@@ -9,6 +9,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
+from scipy.fft import next_fast_len
+
+from gear.maths import robust_bounds
 
 
 @dataclass(frozen=True)
@@ -44,21 +47,13 @@ class VoxelGrid:
         return out
 
 
-def robust_bounds(points: np.ndarray, trim: float = 0.002) -> np.ndarray:
-    """[2, 3] bounds of ``points`` ignoring the ``trim`` fraction of outliers on each side per axis."""
-    if len(points) < 50:
-        return np.stack([points.min(0), points.max(0)])
-    return np.quantile(points, [trim, 1.0 - trim], axis=0)
-
-
-def make_grid(point_sets: list[np.ndarray], voxel_size: float, pad_frac: float) -> VoxelGrid:
-    """A grid covering the robust bounds of all ``point_sets``, padded by ``pad_frac`` × diagonal per side."""
-    b = np.stack([robust_bounds(p) for p in point_sets])  # [S, 2, 3]
+def make_grid(point_sets: list[np.ndarray], voxel_size: float, pad_frac: float, trim: float = 0.002) -> VoxelGrid:
+    """A grid covering the robust bounds (``gear.maths.robust_bounds`` with ``trim``) of all ``point_sets``,
+    padded by ``pad_frac`` × diagonal per side."""
+    b = np.stack([robust_bounds(p, trim) for p in point_sets])  # [S, 2, 3]
     lo, hi = b[:, 0].min(0), b[:, 1].max(0)
     pad = pad_frac * float(np.linalg.norm(hi - lo))
     lo, hi = lo - pad, hi + pad
-    from scipy.fft import next_fast_len
-
     # FFT-friendly sizes (the registration correlates whole grids)
     shape = tuple(int(next_fast_len(int(s), real=True)) for s in np.maximum(np.ceil((hi - lo) / voxel_size), 1))
     return VoxelGrid(origin=lo, size=float(voxel_size), shape=shape)  # type: ignore[arg-type]

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from gear.maths import object_scale
+
 log = logging.getLogger(__name__)
 
 
@@ -92,13 +94,7 @@ def fuse(dp: DepthPoints, voxel: float) -> DepthPoints:
 def fused_depth(views, voxel_frac: float) -> DepthPoints:
     """Back-projected depth of ``views`` fused on a voxel of ``voxel_frac`` x the points' bounding diagonal."""
     dp = depth_points(views)
-    return fuse(dp, voxel_frac * object_diagonal(dp.points))
-
-
-def object_diagonal(points: np.ndarray) -> float:
-    """Bounding diagonal robust to a few stray points (0.1 / 99.9 percentiles)."""
-    lo, hi = np.percentile(points, 0.1, axis=0), np.percentile(points, 99.9, axis=0)
-    return float(np.linalg.norm(hi - lo))
+    return fuse(dp, voxel_frac * object_scale(dp.points))
 
 
 def frame_from_normals(n: torch.Tensor) -> torch.Tensor:
@@ -123,7 +119,7 @@ def surfels_from_depth(views, voxel_frac: float, max_surfels: int, scale_mult: f
     from gear.render import Surfels
 
     dp = depth_points(views, max_views=max_views)
-    diag = object_diagonal(dp.points)
+    diag = object_scale(dp.points)
     voxel = voxel_frac * diag
     fused = fuse(dp, voxel)
     while len(fused.points) > max_surfels:  # surface samples scale ~ 1 / voxel²

@@ -5,7 +5,7 @@ Frame: z up, the object's front faces -y, the bottom rests on z = 0, centred in 
 0.3..3 for metric-size variants). Proportions, opening amounts and hinge sides are drawn from
 ``seed``. Carcasses are hollow (panels, open fronts, shelves) so what a door hides is real
 geometry. Every part is a union of closed boxes / cylinders with a per-part procedural texture
-(see ``twin.textures``). State 'start' is closed (laptop: slightly open), 'end' is open; each
+(see ``benchgen.textures``). State 'start' is closed (laptop: slightly open), 'end' is open; each
 joint's limits span both; parts keep a clearance gap and never interpenetrate in either state.
 """
 from __future__ import annotations
@@ -16,7 +16,7 @@ import zlib
 import numpy as np
 
 from twin.model import ArticulatedObject, Joint, Part
-from twin.textures import part_texture, textured_mesh
+from benchgen.textures import part_texture, textured_mesh
 
 EX, EY, EZ = np.eye(3)
 
@@ -114,7 +114,7 @@ class _Builder:
             joints.append(Joint(j["name"], j["type"], j["parent"], j["child"], j["axis"], j["origin"] * self.s,
                                 (j["limits"][0] * scale_q, j["limits"][1] * scale_q),
                                 {k: v * scale_q for k, v in j["state_values"].items()}))
-        meta = {"generator": "twin.procedural", "object": self.name, "seed": int(seed),
+        meta = {"generator": "benchgen.procedural", "object": self.name, "seed": int(seed),
                 "params": {k: v for k, v in params.items()}, "scale": self.s, "material": self.material}
         obj = ArticulatedObject(self.name, tuple(parts), tuple(joints), meta=meta)
         obj.validate()
@@ -361,7 +361,7 @@ def make(name: str, seed: int = 0, scale: float = 1.0, material: str = "textured
     length (largest dimension ~``scale``); ``material`` is 'textured' | 'plain' | 'dark'; further
     keyword parameters are object-specific (``params_of(name)``, e.g. ``open_deg`` for cabinet_door).
     """
-    from twin.textures import MATERIALS
+    from benchgen.textures import MATERIALS
 
     fn, _ = _lookup(name)
     problems = []

@@ -24,7 +24,8 @@ from typing import List, Optional
 import numpy as np
 import typer
 
-from gear.cli._app import app
+from gear.maths import object_scale
+from gear_twin.cli.app import app
 
 STAGES = ("inputs", "reconstruct", "export", "check", "report")
 
@@ -102,9 +103,9 @@ def _check_device(device: str) -> None:
 def resolve_settings(preset: Optional[str], sets: List[str], seed: Optional[int], num_parts: Optional[int],
                      device: str) -> Effective:
     """Preset tables + ``--set`` overrides -> every stage's frozen settings. Raises InputError."""
-    from gear.config import apply_overrides, load_preset, merge, parse_set, preset_path
+    from gear_twin.config import apply_overrides, load_preset, merge, parse_set, preset_path
     from gear.errors import InputError
-    from gear.reconstruct import pipeline_settings
+    from gear_twin.config import pipeline_settings
     from sim_checks import CheckSettings
     from twin.export import ExportSettings
 
@@ -162,8 +163,7 @@ def motion_precheck(scene, s: BuildSettings) -> dict:
     if min(len(c) for c in clouds) < 10:
         return {"moved_frac": None, "note": "too few depth points for the motion pre-check"}
     both = np.concatenate(clouds)  # [M0 + M1, 3]
-    lo, hi = np.percentile(both, 0.5, axis=0), np.percentile(both, 99.5, axis=0)
-    tol = s.motion_tol * float(np.linalg.norm(hi - lo))
+    tol = s.motion_tol * object_scale(both, trim=0.005)
     frac = [float((cKDTree(clouds[1 - k]).query(clouds[k], distance_upper_bound=tol)[0] > tol).mean()) for k in (0, 1)]
     info = {"moved_frac": {scene.states[k].name: round(frac[k], 5) for k in (0, 1)}, "tol": tol}
     if max(frac) < s.min_moved_frac:
@@ -284,8 +284,8 @@ def _stage_check(paths, obj_dir: str, rdir: str, eff: Effective, tmp: str, final
 
 def run_build(obj_dir: str, out: str, eff: Effective, overwrite: bool, console) -> Outcome:
     """The whole build (see module doc). Raises InputError for unusable input before heavy work."""
-    from gear.cli._staging import check_writable, staged_dir
-    from gear.cli.build_report import write_outputs
+    from gear_twin.staging import check_writable, staged_dir
+    from gear_twin.report import write_outputs
     from gear.errors import InputError
     from gear.io import load_scene
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from gear.cli._app import app
+from gear_twin.cli.app import app
 
 INSTALL_HINT = "the viewer needs viser: pip install 'gear-twin[viz]'  (or: pip install viser)"
 

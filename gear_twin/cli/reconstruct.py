@@ -9,7 +9,7 @@ from typing import List, Optional
 
 import typer
 
-from gear.cli._app import app
+from gear_twin.cli.app import app
 
 
 @app.command()
@@ -30,8 +30,8 @@ def reconstruct(
 
     from rich.console import Console
 
-    from gear.cli._staging import staged_dir
-    from gear.config import parse_set
+    from gear_twin.staging import staged_dir
+    from gear_twin.config import parse_set
     from gear.errors import InputError
 
     console = Console(stderr=True)
@@ -46,7 +46,8 @@ def reconstruct(
             raise InputError(f"--num-parts must be >= 1, got {num_parts}")
         from gear.io import load_scene
         from gear.io.result import save_result
-        from gear.reconstruct import pipeline_settings, reconstruct as run
+        from gear.reconstruct import reconstruct as run
+        from gear_twin.config import pipeline_settings
 
         try:
             settings = pipeline_settings(preset, overrides, seed)

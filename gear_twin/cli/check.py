@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import typer
 
-from gear.cli._app import app
+from gear_twin.cli.app import app
 
 
 def check_settings(preset: str | None, sets: list[str] | None):
     """CheckSettings from the preset's [check] table and ``--set check.field=value`` flags."""
-    from gear.config import apply_overrides, load_preset, merge, parse_set
+    from gear_twin.config import apply_overrides, load_preset, merge, parse_set
     from sim_checks import CheckSettings
 
     tables = [load_preset(preset)] if preset else []

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import typer
 
-from gear.cli._app import app
+from gear_twin.cli.app import app
 
 
 def _fmt(x, digits: int = 3) -> str:

@@ -19,6 +19,12 @@ import tomllib
 import types
 import typing
 
+from gear.em.settings import EMSettings
+from gear.init.settings import InitSettings
+from gear.mesh.tsdf import MeshSettings
+from gear.recon.fit import ReconSettings
+from gear.reconstruct import PipelineSettings
+
 CONFIG_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
 
 
@@ -40,24 +46,30 @@ def load_preset(name_or_path: str) -> dict[str, dict]:
 
 
 def parse_set(items: typing.Iterable[str]) -> dict[str, dict]:
-    """['em.iterations=200', 'recon.resolution_scale=0.5'] -> {'em': {'iterations': '200'}, ...} (strings,
-    coerced by ``apply_overrides``)."""
+    """['em.iterations=200', 'export.coacd.threshold=0.05'] -> {'em': {'iterations': '200'}, 'export':
+    {'coacd': {'threshold': '0.05'}}}: a dotted path into the nested settings (values stay strings, coerced
+    by ``apply_overrides``)."""
     out: dict[str, dict] = {}
     for item in items:
         key, sep, value = item.partition("=")
-        section, dot, name = key.strip().partition(".")
-        if not sep or not dot or not name:
-            raise ValueError(f"--set expects section.field=value, got {item!r}")
-        out.setdefault(section, {})[name] = value.strip()
+        path = [p.strip() for p in key.strip().split(".")]
+        if not sep or len(path) < 2 or not all(path):
+            raise ValueError(f"--set expects section.field=value (or section.sub.field=value), got {item!r}")
+        node = out
+        for name in path[:-1]:
+            node = node.setdefault(name, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"--set {item!r}: {name!r} is a field, not a section")
+        node[path[-1]] = value.strip()
     return out
 
 
-def merge(*tables: dict[str, dict]) -> dict[str, dict]:
-    """Later tables win, field by field."""
-    out: dict[str, dict] = {}
+def merge(*tables: dict) -> dict:
+    """Later tables win, field by field, at every depth (a sub-table merges into a sub-table)."""
+    out: dict = {}
     for t in tables:
-        for section, fields in t.items():
-            out.setdefault(section, {}).update(fields)
+        for k, v in t.items():
+            out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
     return out
 
 
@@ -92,9 +104,12 @@ def _coerce(value, tp):
 
 
 def apply_overrides(settings, table: dict | None):
-    """A copy of frozen dataclass ``settings`` with ``table``'s fields replaced. Unknown fields raise."""
+    """A copy of frozen dataclass ``settings`` with ``table``'s fields replaced (types coerced). A field that
+    is itself a settings dataclass takes a sub-table (``[export.coacd]`` in TOML); a dotted key
+    ('coacd.threshold') is the same as the sub-table. Unknown fields raise, naming the known ones."""
     if not table:
         return settings
+    table = merge(*({k: v} if "." not in k else _nest(k, v) for k, v in table.items()))
     hints = typing.get_type_hints(type(settings))
     names = {f.name for f in dataclasses.fields(settings)}
     unknown = sorted(set(table) - names)
@@ -102,13 +117,46 @@ def apply_overrides(settings, table: dict | None):
         raise ValueError(f"{type(settings).__name__} has no field(s) {unknown}; fields: {sorted(names)}")
     changes = {}
     for k, v in table.items():
+        current = getattr(settings, k)
         try:
-            changes[k] = _coerce(v, hints[k])
+            if dataclasses.is_dataclass(current) and isinstance(v, dict):
+                changes[k] = apply_overrides(current, v)
+            elif dataclasses.is_dataclass(current):
+                raise ValueError(f"is a section ({type(current).__name__}); set one of its fields, e.g. "
+                                 f"{k}.{dataclasses.fields(current)[0].name}=...")
+            else:
+                changes[k] = _coerce(v, hints[k])
         except (TypeError, ValueError) as e:
             raise ValueError(f"{type(settings).__name__}.{k}: {e}") from e
     return dataclasses.replace(settings, **changes)
 
 
+def _nest(dotted: str, value) -> dict:
+    """'a.b.c', v -> {'a': {'b': {'c': v}}}."""
+    out = value
+    for name in reversed(dotted.split(".")):
+        out = {name: out}
+    return out
+
+
 def settings_dict(settings) -> dict:
     """JSON-able dict of a settings dataclass (for saving the effective settings with a result)."""
     return dataclasses.asdict(settings)
+
+
+def pipeline_settings(preset: str | None = "fast", overrides: dict | None = None, seed: int | None = None) -> PipelineSettings:
+    """Settings from a preset (name or TOML path) plus ``--set``-style overrides ({section: {field: v}});
+    ``seed`` sets every stage's seed field that exists."""
+    table = merge(load_preset(preset) if preset else {}, overrides or {})
+    known = {"recon", "init", "em", "mesh", "export", "check"}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ValueError(f"unknown settings section(s) {unknown}; known: {sorted(known)}")
+    out = {}
+    for name, cls in (("recon", ReconSettings), ("init", InitSettings), ("em", EMSettings),
+                      ("mesh", MeshSettings)):
+        st = apply_overrides(cls(), table.get(name))
+        if seed is not None and "seed" in {f.name for f in dataclasses.fields(st)}:
+            st = dataclasses.replace(st, seed=int(seed))
+        out[name] = st
+    return PipelineSettings(**out)

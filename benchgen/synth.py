@@ -1,14 +1,14 @@
 """Synthetic two-state captures of articulated objects, written in the ArtGS / GEAR format.
 
 ``synthesize(name_or_obj, out_dir, SynthSettings(...))``:
-1. the object (a ``twin.procedural`` name or an ``ArticulatedObject``) is exported with
+1. the object (a ``benchgen.procedural`` name or an ``ArticulatedObject``) is exported with
    ``twin.export`` (the same asset path a user's twin takes) into ``out_dir/gt/asset``;
 2. per state, cameras on a sphere around the object (Fibonacci spiral over an elevation band,
    mostly the upper hemisphere, seeded azimuth offset and jitter; radius so the object's bounding
    sphere fills the field of view) — train and test views are drawn independently, and the two
    states get different cameras, as in real captures;
 3. MuJoCo renders each state at its keyframe (``sim_checks.render``); optional capture noise
-   (``sim_checks.noise``) and GEAR-style region maps (``region_map``);
+   (``benchgen.noise``) and GEAR-style region maps (``region_map``);
 4. ``gear.io.save_scene`` writes the scene, ``gear.io.gt.save_gt`` the ground truth (trans.json +
    per-part meshes per state); ``gt/synth.json`` records settings, object provenance and timings.
 """
@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from gear.io.types import Camera, Scene, StateData, Views
-from sim_checks.noise import NoiseSettings, noise_preset, noisy_view, perturb_pose, state_render_settings
+from benchgen.noise import NoiseSettings, noise_preset, noisy_view, perturb_pose, state_render_settings
 from sim_checks.render import RenderJob, RenderSettings, render_jobs
 
 log = logging.getLogger(__name__)
@@ -153,7 +153,7 @@ def region_map(part_ids: np.ndarray, depth: np.ndarray, cam: Camera, min_frac: f
 
 def _object(name_or_obj, s: SynthSettings):
     if isinstance(name_or_obj, str):
-        from twin import procedural
+        from benchgen import procedural
 
         return procedural.make(name_or_obj, seed=s.seed, scale=s.scale, material=s.material)
     return name_or_obj

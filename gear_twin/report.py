@@ -27,7 +27,7 @@ PALETTE = ((150, 150, 150), (230, 64, 51), (51, 140, 230), (64, 191, 77), (242, 
 # ----------------------------------------------------------------------------- settings files
 def _toml_value(v) -> str:
     if v is None:
-        return '"none"'  # TOML has no null; gear.config coerces "none" back to None for optional fields
+        return '"none"'  # TOML has no null; gear_twin.config coerces "none" back to None for optional fields
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, float)):
@@ -40,16 +40,24 @@ def _toml_value(v) -> str:
 
 
 def settings_toml(sections: dict[str, dict], header: str = "") -> str:
-    """A preset file (gear.config format) holding every field of every section."""
+    """A preset file (gear_twin.config format) holding every field of every section; a nested settings
+    section becomes a sub-table (``[export.coacd]``)."""
     lines = [f"# {line}" for line in header.splitlines()]
+
+    def table(name: str, fields: dict) -> None:
+        lines.extend(["", f"[{name}]"] + [f"{k} = {_toml_value(v)}" for k, v in fields.items() if not isinstance(v, dict)])
+        for k, v in fields.items():
+            if isinstance(v, dict):
+                table(f"{name}.{k}", v)
+
     for name, fields in sections.items():
-        lines += ["", f"[{name}]"] + [f"{k} = {_toml_value(v)}" for k, v in fields.items()]
+        table(name, fields)
     return "\n".join(lines) + "\n"
 
 
 def write_settings(out_dir: str, eff) -> None:
     """settings.json (flags + every section) and settings.toml (replayable with --preset)."""
-    from gear.cli.build import write_json
+    from gear_twin.cli.build import write_json
 
     sections = eff.sections()
     write_json(os.path.join(out_dir, "settings.json"), {"run": eff.run, "settings": sections})
@@ -270,7 +278,7 @@ def write_html(out_dir: str, scene, result, asset_report: dict, check, outcome, 
 
 def write_outputs(out_dir: str, scene, result, asset_report: dict, check, eff, outcome, pre: dict) -> str:
     """Every file of the build besides the asset, result and check (see module doc)."""
-    from gear.cli.build import write_json
+    from gear_twin.cli.build import write_json
 
     write_settings(out_dir, eff)
     status = {"status": "passed" if outcome.passed else "failed", "failures": outcome.failures,

@@ -2,19 +2,19 @@
 
 ``bench`` is a typer sub-app (``bench_app``). To add ``gear-twin bench em`` from your own module::
 
-    from gear.cli.bench import bench_app
+    from gear_twin.cli.bench import bench_app
 
     @bench_app.command("em")
     def bench_em(...):
         ...  # heavy imports inside the function
 
-and make sure that module is imported by gear/cli/__init__.py (every command module already is).
+and make sure that module is imported by gear_twin/cli/__init__.py (every command module already is).
 """
 from __future__ import annotations
 
 import typer
 
-from gear.cli._app import app
+from gear_twin.cli.app import app
 
 bench_app = typer.Typer(help="Benchmarks: print timing / memory tables.", no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
@@ -39,7 +39,7 @@ def bench_render_cmd(
 
     import torch
 
-    from gear.render.benchmark import available_backends, bench_render
+    from gear_twin.bench.render import available_backends, bench_render
 
     if threads:
         torch.set_num_threads(threads)

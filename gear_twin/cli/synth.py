@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-from gear.cli._app import app
+from gear_twin.cli.app import app
 
 
 def joint_summary(obj) -> str:
@@ -27,7 +27,7 @@ def list_table(seed: int = 0, scale: float = 1.0):
     """A rich Table with one row per procedural object (built at ``seed``/``scale``)."""
     from rich.table import Table
 
-    from twin import procedural
+    from benchgen import procedural
 
     t = Table(title=f"procedural objects (seed {seed}, scale {scale:g})")
     for col in ("name", "parts", "joints: motion start → end", "size", "description"):
@@ -73,7 +73,7 @@ def synth(
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from sim_checks.synth import synthesize
+    from benchgen.synth import synthesize
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
@@ -93,10 +93,10 @@ def synth(
 def _settings(name: str, sets: list[str], flags: dict):
     """(SynthSettings, ArticulatedObject) from the flags and ``--set`` overrides (unknown sections or
     fields raise ValueError)."""
-    from gear.config import apply_overrides, parse_set
-    from sim_checks.noise import NoiseSettings, noise_preset
-    from sim_checks.synth import SynthSettings
-    from twin import procedural
+    from gear_twin.config import apply_overrides, parse_set
+    from benchgen.noise import NoiseSettings, noise_preset
+    from benchgen.synth import SynthSettings
+    from benchgen import procedural
 
     table = parse_set(sets)
     unknown = sorted(set(table) - {"synth", "noise", "object"})

@@ -7,12 +7,12 @@ from typing import List, Optional
 
 import typer
 
-from gear.cli._app import app
+from gear_twin.cli.app import app
 
 
 def export_settings(preset: Optional[str], sets: List[str], recenter: bool):
     """ExportSettings from the preset's [export] table, ``--set export.field=value`` and --recenter."""
-    from gear.config import apply_overrides, load_preset, merge, parse_set
+    from gear_twin.config import apply_overrides, load_preset, merge, parse_set
     from twin.export import ExportSettings
 
     over = parse_set(sets or [])
@@ -41,7 +41,7 @@ def export_cmd(
 
     from rich.console import Console
 
-    from gear.cli._staging import staged_dir
+    from gear_twin.staging import staged_dir
     from gear.errors import InputError
 
     console = Console(stderr=True)

@@ -1,0 +1,1 @@
+"""Benchmarks behind ``gear-twin bench``: each module measures one thing and returns table rows."""
