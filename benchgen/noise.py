@@ -14,59 +14,13 @@ All draws come from the ``np.random.Generator`` passed in (synth seeds it), so n
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
+from scipy.spatial.transform import Rotation
 
+from benchgen.settings import NoiseSettings
 from sim_checks.render import RenderSettings
-
-
-@dataclass(frozen=True)
-class NoiseSettings:
-    """Per-effect noise levels (all 0 / 1 = clean). ``NOISE_PRESETS`` holds 'none' and 'realistic'."""
-
-    depth_sigma: float = 0.0
-    """Depth noise std at the reference distance, as a fraction of the object diagonal; grows ∝ z²."""
-    edge_dropout: float = 0.0
-    """Probability of dropping (zeroing) a depth pixel on a depth edge or next to the background."""
-    edge_jump: float = 0.03
-    """A neighbour whose depth differs by more than this fraction of the pixel's depth makes an edge."""
-    dropout: float = 0.0
-    """Fraction of foreground depth pixels dropped at random (specular / IR absorption holes)."""
-    mask_jitter_px: int = 0
-    """Per view, the mask is eroded, kept or dilated by up to this many pixels (chosen at random)."""
-    rgb_sigma: float = 0.0
-    """Gaussian RGB noise std (image values in [0, 1])."""
-    pose_rot_deg: float = 0.0
-    """Std of the written camera rotation error, degrees (random axis)."""
-    pose_trans: float = 0.0
-    """Std of the written camera position error per axis, fraction of the object diagonal."""
-    light_gain_end: float = 1.0
-    """Light intensity multiplier in state 'end' relative to 'start'."""
-    light_azimuth_end_deg: float = 0.0
-    """Rotation of the directional lights about z in state 'end', degrees."""
-
-    @property
-    def is_clean(self) -> bool:
-        return self == NoiseSettings()
-
-
-NOISE_PRESETS: dict[str, NoiseSettings] = {
-    "none": NoiseSettings(),
-    "realistic": NoiseSettings(depth_sigma=0.002, edge_dropout=0.6, dropout=0.003, mask_jitter_px=1, rgb_sigma=0.01,
-                               pose_rot_deg=0.25, pose_trans=0.002, light_gain_end=0.8, light_azimuth_end_deg=35.0),
-}
-
-
-def noise_preset(name_or_settings: str | NoiseSettings, **overrides) -> NoiseSettings:
-    """'none' / 'realistic' (or a NoiseSettings) with fields replaced by ``overrides``."""
-    if isinstance(name_or_settings, NoiseSettings):
-        base = name_or_settings
-    elif name_or_settings in NOISE_PRESETS:
-        base = NOISE_PRESETS[name_or_settings]
-    else:
-        raise ValueError(f"unknown noise preset {name_or_settings!r}; expected one of {sorted(NOISE_PRESETS)}")
-    return dataclasses.replace(base, **overrides) if overrides else base
 
 
 def depth_noise(depth: np.ndarray, sigma_ref: float, z_ref: float, rng: np.random.Generator) -> np.ndarray:
@@ -97,8 +51,6 @@ def drop_depth(depth: np.ndarray, s: NoiseSettings, rng: np.random.Generator) ->
 
 def jitter_mask(alpha: np.ndarray, max_px: int, rng: np.random.Generator) -> np.ndarray:
     """[H, W] alpha eroded or dilated by k pixels, k uniform in [-max_px, max_px] (0 = unchanged)."""
-    from scipy import ndimage
-
     k = int(rng.integers(-max_px, max_px + 1)) if max_px > 0 else 0
     if k == 0:
         return alpha
@@ -125,8 +77,6 @@ def noisy_view(rgb: np.ndarray, alpha: np.ndarray, depth: np.ndarray, s: NoiseSe
 def perturb_pose(c2w: np.ndarray, rot_deg: float, trans: float, rng: np.random.Generator) -> np.ndarray:
     """[4, 4] c2w with a random rotation (std ``rot_deg`` about a random axis through the camera
     centre) and translation (std ``trans`` per axis, scene units)."""
-    from scipy.spatial.transform import Rotation
-
     axis = rng.standard_normal(3)
     axis /= np.linalg.norm(axis)
     angle = np.radians(rot_deg) * rng.standard_normal()

@@ -14,25 +14,22 @@ import inspect
 import zlib
 
 import numpy as np
+import trimesh
 
 from twin.model import ArticulatedObject, Joint, Part
-from benchgen.textures import part_texture, textured_mesh
+from benchgen.textures import MATERIALS, part_texture, textured_mesh
 
 EX, EY, EZ = np.eye(3)
 
 
 def box(lo, hi):
     """Closed axis-aligned box between corners ``lo`` and ``hi`` ([3] each)."""
-    import trimesh
-
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     return trimesh.creation.box(extents=hi - lo, transform=_translation((lo + hi) / 2))
 
 
 def cylinder(center, radius: float, height: float, axis=EY, sections: int = 32):
     """Closed cylinder centred at ``center`` along ``axis``."""
-    import trimesh
-
     z = np.asarray(axis, float) / np.linalg.norm(axis)
     T = np.eye(4)
     T[:3, :3] = trimesh.geometry.align_vectors(EZ, z)[:3, :3]
@@ -361,8 +358,6 @@ def make(name: str, seed: int = 0, scale: float = 1.0, material: str = "textured
     length (largest dimension ~``scale``); ``material`` is 'textured' | 'plain' | 'dark'; further
     keyword parameters are object-specific (``params_of(name)``, e.g. ``open_deg`` for cabinet_door).
     """
-    from benchgen.textures import MATERIALS
-
     fn, _ = _lookup(name)
     problems = []
     allowed = params_of(name)

@@ -25,45 +25,21 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+import trimesh
+from scipy import ndimage
+from skimage.measure import label
+
+from benchgen import procedural
+from benchgen.noise import noisy_view, perturb_pose, state_render_settings
+from benchgen.settings import NoiseSettings, SynthSettings, noise_preset
+from gear.io.gt import GTJoint, save_gt
+from gear.io.save import save_scene
 from gear.io.types import Camera, Scene, StateData, Views
-from benchgen.noise import NoiseSettings, noise_preset, noisy_view, perturb_pose, state_render_settings
 from sim_checks.render import RenderJob, RenderSettings, render_jobs
+from twin.export import export
+from twin.settings import ExportSettings
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class SynthSettings:
-    """How a synthetic capture is rendered and written."""
-
-    views: int = 48
-    """Train views per state."""
-    test_views: int = 8
-    """Held-out test views per state."""
-    res: int = 256
-    """Image width = height in pixels."""
-    seed: int = 0
-    """Seeds the object (when built by name), the cameras, the region id shuffles and the noise."""
-    regions: bool = False
-    """Also write per-view region maps (mask/NNNN.npy), over-segmenting parts like SAM."""
-    noise: str | NoiseSettings = "none"
-    """'none', 'realistic' or a NoiseSettings."""
-    scale: float = 1.0
-    """Object scale when built by name (largest dimension ~ scale scene units)."""
-    material: str = "textured"
-    """Object material when built by name: 'textured' | 'plain' | 'dark'."""
-    fov_deg: float = 45.0
-    """Vertical (= horizontal) field of view of every camera, degrees."""
-    margin: float = 1.02
-    """Camera distance = margin · bounding-sphere radius / sin(fov / 2) (>= 1: never clipped)."""
-    elevation_deg: tuple[float, float] = (-15.0, 70.0)
-    """Camera elevation band above the object centre's horizontal plane, degrees."""
-    region_min_frac: float = 0.001
-    """Regions smaller than this fraction of the image are absorbed by a neighbour of the same part."""
-    specular: float | None = 0.0
-    """Material specular override for the renders (0 = Lambertian; None keeps the asset's)."""
-    overwrite: bool = False
-    """Replace an existing scene in out_dir."""
 
 
 @dataclass(frozen=True)
@@ -121,9 +97,6 @@ def region_map(part_ids: np.ndarray, depth: np.ndarray, cam: Camera, min_frac: f
     whose surface normals (from the depth map) point to the same of 6 world axis directions — a face
     or panel, much like SAM's fine regions. Fragments below ``min_frac`` of the image join the
     nearest region of their own part. Ids are shuffled per view (no meaning across views, as SAM)."""
-    from scipy import ndimage
-    from skimage.measure import label
-
     pts = cam.backproject(depth)  # [H, W, 3] world
     n = np.cross(np.gradient(pts, axis=1), np.gradient(pts, axis=0))  # [H, W, 3]
     dirs = np.concatenate([np.eye(3), -np.eye(3)])  # [6, 3]
@@ -153,8 +126,6 @@ def region_map(part_ids: np.ndarray, depth: np.ndarray, cam: Camera, min_frac: f
 
 def _object(name_or_obj, s: SynthSettings):
     if isinstance(name_or_obj, str):
-        from benchgen import procedural
-
         return procedural.make(name_or_obj, seed=s.seed, scale=s.scale, material=s.material)
     return name_or_obj
 
@@ -187,8 +158,6 @@ def _to_views(cams, results, noise: NoiseSettings, s: SynthSettings, diag: float
 
 def gt_joints(obj) -> list:
     """GTJoint per movable part, in part order (movable part i = child i)."""
-    from gear.io.gt import GTJoint
-
     out = []
     for i in range(1, len(obj.parts)):
         j = obj.joint_of(i)
@@ -199,8 +168,6 @@ def gt_joints(obj) -> list:
 
 def gt_meshes(obj) -> dict[str, list]:
     """State -> [static, dynamic_1..K] plain (merged, untextured) meshes posed in that state."""
-    import trimesh
-
     out = {}
     for state in obj.states:
         meshes = []
@@ -215,10 +182,6 @@ def gt_meshes(obj) -> dict[str, list]:
 def synthesize(name_or_obj, out_dir: str, settings: SynthSettings = SynthSettings()) -> SynthResult:
     """Render a two-state capture of a procedural object (by name) or an ArticulatedObject into
     ``out_dir`` (ArtGS / GEAR format + gt/). See the module docstring."""
-    from gear.io.gt import save_gt
-    from gear.io.save import save_scene
-    from twin.export import ExportSettings, export
-
     s = settings
     problems = [f"{k} must be >= {lo}" for k, lo in (("views", 1), ("test_views", 0), ("res", 8)) if getattr(s, k) < lo]
     if problems:

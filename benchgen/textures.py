@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import colorsys
 
+import cv2
 import numpy as np
+import trimesh
+from PIL import Image
 
 MATERIALS = ("textured", "plain", "dark")
 """Material classes accepted by ``part_texture``."""
@@ -22,8 +25,6 @@ PATTERNS = ("wood", "noise", "stripes", "checker")
 
 def value_noise(rng: np.random.Generator, size: int, octaves: int = 4, base_cells: int = 4) -> np.ndarray:
     """[S, S] fractal value noise in [0, 1] (bilinear upsampled random grids, halving amplitude)."""
-    import cv2
-
     out = np.zeros((size, size), np.float32)
     amp, total = 1.0, 0.0
     for o in range(octaves):
@@ -102,9 +103,6 @@ def textured_mesh(solids: list, image: np.ndarray):
     so the texel density is the same on every face. ``mesh.metadata['solid_faces']`` keeps the face
     count of each input solid, so ``split_solids`` can recover the closed primitives.
     """
-    import trimesh
-    from PIL import Image
-
     tris = np.concatenate([np.asarray(s.triangles) for s in solids])  # [F, 3, 3]
     normals = np.concatenate([np.asarray(s.face_normals) for s in solids])  # [F, 3]
     verts = tris.reshape(-1, 3)  # [3F, 3]
@@ -126,8 +124,6 @@ def textured_mesh(solids: list, image: np.ndarray):
 def split_solids(mesh) -> list:
     """The closed primitives of a mesh built by ``textured_mesh`` (vertices re-merged, watertight);
     a mesh without ``solid_faces`` metadata is returned whole (merged)."""
-    import trimesh
-
     counts = mesh.metadata.get("solid_faces") or [len(mesh.faces)]
     out, start = [], 0
     for n in counts:

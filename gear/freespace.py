@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import minimum_filter
 
 
 @dataclass(frozen=True)
@@ -30,8 +31,6 @@ class DepthViews:
         neighbourhood radius of the minimum (0 = the pixel itself)."""
         d = np.where(alpha < 0.5, np.inf, np.where(depth > 0, depth, -np.inf)).astype(np.float32)
         if edge_px > 0:
-            from scipy.ndimage import minimum_filter
-
             k = 2 * int(edge_px) + 1
             d = minimum_filter(d, size=(1, k, k), mode="nearest")
         return DepthViews(tuple(cameras), d)

@@ -19,7 +19,12 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+import trimesh
+from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
 
+from gear.io.gt import load_gt
+from gear.io.result import load_result, part_mesh_path
 from gear.maths import geodesic, line_angle, rotation_matrix, unit
 
 log = logging.getLogger(__name__)
@@ -98,11 +103,9 @@ def match_joints(preds: list[JointMotion], gts: list[JointMotion]) -> list[dict]
     """One record per GT joint: {'gt', 'pred' (index or None), 'status', errors...}.
 
     ``status``: 'matched', 'type_mismatch' (only predictions of another type were left) or 'missing'
-    (no valid prediction left; predictions of type 'invalid' never match). Maximises the number of same-type matches, then minimises the
-    summed error — the optimum over all permutations.
+    (no valid prediction left; predictions of type 'invalid' never match). Maximises the number of
+    same-type matches, then minimises the summed error — the optimum over all permutations.
     """
-    from scipy.optimize import linear_sum_assignment
-
     cost = np.full((len(gts), len(preds)), _UNMATCHED)
     errs: dict[tuple[int, int], dict] = {}
     for i, g in enumerate(gts):
@@ -146,8 +149,6 @@ def sample_surface(mesh, n: int, rng: np.random.Generator) -> np.ndarray:
 
 def chamfer_points(a: np.ndarray, b: np.ndarray) -> float:
     """Symmetric chamfer of squared L2: mean_a min_b |a-b|^2 + mean_b min_a |a-b|^2 (no scaling)."""
-    from scipy.spatial import cKDTree
-
     d_ab, _ = cKDTree(b).query(a, k=1)  # [Na]
     d_ba, _ = cKDTree(a).query(b, k=1)  # [Nb]
     return float(np.mean(d_ab**2) + np.mean(d_ba**2))
@@ -193,8 +194,6 @@ def _pred_motions(result) -> tuple[list[JointMotion], list[str]]:
 
 def _load_mesh(path: str | None):
     """trimesh mesh, or None when the file is missing, unreadable or empty."""
-    import trimesh
-
     if path is None:
         return None
     try:
@@ -208,10 +207,6 @@ def _load_mesh(path: str | None):
 def _load_meshes(result, result_dir: str, gt) -> tuple[dict, dict]:
     """Predicted meshes {(part index, state)} (plus 'whole' = concatenation of the parts) and GT
     meshes {(0..K or 'whole', state)}; absent meshes are None."""
-    import trimesh
-
-    from gear.io.result import part_mesh_path
-
     pred, ref = {}, {}
     for state in ("start", "end"):
         for pos, part in enumerate(result.parts):
@@ -238,8 +233,6 @@ def _by_state(meshes: dict, key) -> dict:
 def _pair_parts(result, matches: list[dict], pred: dict, ref: dict) -> list[tuple[int, int | None, str]]:
     """(GT movable part 1..K, predicted part or None, how) for CD-m: through the joint matching first;
     predicted parts left over go to GT parts left over by the smallest (quick, 2k-sample) CD."""
-    from scipy.optimize import linear_sum_assignment
-
     pairs = [(m["gt"] + 1, result.joints[m["pred"]].part, "joint") for m in matches if m["pred"] is not None]
     used = {p for _, p, _ in pairs}
     free_pred = [j.part for j in result.joints if j.part not in used]
@@ -264,9 +257,6 @@ def evaluate(result_dir: str, obj_dir: str, *, n_samples: int = N_SAMPLES, seeds
     'geo_dist' over all matched as ArtGS, plus 'geo_dist_rot_deg' / 'geo_dist_trans' split by type),
     'cd_s' / 'cd_m' / 'cd_w' as {'start', 'end', 'mean'}, per-part CDs and a list of 'failures'.
     """
-    from gear.io.gt import load_gt
-    from gear.io.result import load_result
-
     result, gt = load_result(result_dir), load_gt(obj_dir)
     preds, failures = _pred_motions(result)
     matches = match_joints(preds, [JointMotion(j.type, np.asarray(j.axis), np.asarray(j.origin), j.motion)

@@ -1,8 +1,10 @@
 """The reconstruction pipeline: per-state surfels -> coarse init -> EM -> joints -> part meshes.
 
 ``reconstruct(scene, settings, num_parts=None) -> (ArticulationResult, meshes)`` composes the stages;
-each stage stays runnable alone. Ground truth is never read here. Model selection uses the held-out
-(test-view) render loss only.
+each stage stays runnable alone and returns its result (the EM its selected parts, the joint stage the
+joints with the final labels and motions, the mesh stage the meshes), which the next one takes. Ground
+truth is never read here. Model selection uses the held-out (test-view) render loss only
+(gear.em.selection).
 """
 from __future__ import annotations
 
@@ -13,12 +15,25 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 
+from gear.em.dualquat import dq_to_matrix, quat_to_matrix
+from gear.em.prepare import EMPrep, prepare_em
+from gear.em.renders import write_segmentation
+from gear.em.schedule import EMOutput, run_em
 from gear.em.settings import EMSettings
+from gear.em.state import EMInputs
+from gear.errors import NoMotionError, NumPartsError
+from gear.freespace import DepthViews
+from gear.init import coarse_init
 from gear.init.settings import InitSettings
+from gear.io.result import ArticulationResult, JointResult, PartResult, mesh_relpath
 from gear.maths import joint_from_transform, object_scale
-from gear.mesh.tsdf import MeshSettings
-from gear.recon.fit import ReconSettings
+from gear.mesh.complete import complete_prismatic
+from gear.mesh.tsdf import MeshSettings, part_meshes
+from gear.recon import fit_state
+from gear.recon.init_from_depth import fused_depth
+from gear.recon.settings import ReconSettings
 
 log = logging.getLogger(__name__)
 
@@ -59,8 +74,6 @@ class _Timer:
 
 def fit_states(scene, recon_settings, say) -> list:
     """Per-state surfels G_start, G_end (gear.recon.fit_state)."""
-    from gear.recon import fit_state
-
     out = []
     for i, st in enumerate(scene.states):
         say(f"fitting surfels of state {st.name!r}")
@@ -70,21 +83,15 @@ def fit_states(scene, recon_settings, say) -> list:
 
 def surfel_normals_np(g) -> np.ndarray:
     """[N, 3] surfel normals (third rotation column)."""
-    from gear.em.dualquat import quat_to_matrix
-
     return quat_to_matrix(g.quats.detach().double())[..., :, 2].numpy()
 
 
 def init_stage(scene, g: list, num_parts: int | None, init_settings):
     """Coarse init on the two states' fused depth (or surfels, ``init_settings.points``); free space from
     the train views. Labels are returned per canonical surfel either way."""
-    from gear.init import coarse_init
-
     if init_settings.points == "surfels":
         clouds = [(x, surfel_normals_np(x), x.colors.detach().numpy()) for x in g]
     elif init_settings.points == "depth":
-        from gear.recon.init_from_depth import fused_depth
-
         fused = [fused_depth(st.train, init_settings.depth_voxel_frac) for st in scene.states]
         clouds = [(f.points, f.normals, f.colors) for f in fused]
     else:
@@ -95,96 +102,98 @@ def init_stage(scene, g: list, num_parts: int | None, init_settings):
     init.evidence["input"] = init_settings.points
     if init_settings.points == "surfels":
         return init
-    from scipy.spatial import cKDTree
-
     pts = np.asarray(clouds[init.canonical][0], dtype=np.float64)
     _, idx = cKDTree(pts).query(g[init.canonical].means.detach().double().numpy())
     return dataclasses.replace(init, labels=np.asarray(init.labels)[idx])  # [N_surfels] part per surfel
 
 
-def em_stage(scene, g: list, init, s: EMSettings, degraded: list, say):
-    """Prepare views/regions/depth and run the EM schedule on the canonical surfels."""
-    from gear.em.prepare import prepare_em
-    from gear.em.schedule import EMInputs, run_em
-
-    c = init.canonical
-    surf = g[c].detach()
-    scale = object_scale(surf.means.numpy())
-    prep = prepare_em(scene, c, scale, s)
-    degraded += prep.notes
-    T = np.concatenate([np.eye(4)[None], np.asarray(init.transforms, dtype=np.float64).reshape(-1, 4, 4)])
-    inp = EMInputs(surf, torch.as_tensor(np.asarray(init.labels), dtype=torch.long), T, prep.train_at, prep.test,
-                   prep.cloud_other, scale, prep.cloud_canonical, (None,) + tuple(init.joint_types))
-    say(f"EM ({s.schedule}) on {len(surf)} canonical surfels, {T.shape[0] - 1} movable part(s)")
-    return run_em(inp, s, progress=say), prep
-
-
-def depth_views(scene, init) -> tuple:
+def depth_views(scene, init) -> tuple[DepthViews, DepthViews]:
     """Free-space queries (gear.freespace.DepthViews) on the train depth of (canonical, other) state."""
-    from gear.freespace import DepthViews
-
     c = init.canonical
     return tuple(DepthViews.from_views(st.train.cameras, st.train.depth, st.train.alpha)
                  for st in (scene.states[c], scene.states[1 - c]))
 
 
-def joints_stage(scene, g: list, init, em, prep, s: EMSettings, degraded: list, views=None):
-    """Joints of the selected iterate; parts with too few surfels are dropped (recorded). With ``views``
-    (``depth_views``) the labels first get the free-space relabel (gear.em.relabel)."""
-    from gear.em.dualquat import dq_to_matrix
-    from gear.io.result import JointResult, PartResult
+def em_stage(scene, g: list, init, s: EMSettings, say, views: tuple | None = None) -> tuple[EMOutput, EMPrep]:
+    """Prepare views/regions/depth and run the EM schedule and the selection passes on the canonical
+    surfels; ``views`` (``depth_views``) enable the free-space relabel. Returns (EM output, its prepared
+    inputs); the degradations are ``prep.notes`` then ``em.notes``."""
+    c = init.canonical
+    surf = g[c].detach()
+    scale = object_scale(surf.means.numpy())
+    prep = prepare_em(scene, c, scale, s)
+    T = np.concatenate([np.eye(4)[None], np.asarray(init.transforms, dtype=np.float64).reshape(-1, 4, 4)])
+    inp = EMInputs(surf, torch.as_tensor(np.asarray(init.labels), dtype=torch.long), T, prep.train_at, prep.test,
+                   prep.cloud_other, scale, prep.cloud_canonical, (None,) + tuple(init.joint_types),
+                   views[1] if views is not None else None)
+    say(f"EM ({s.schedule}) on {len(surf)} canonical surfels, {T.shape[0] - 1} movable part(s)")
+    return run_em(inp, s, progress=say), prep
 
-    labels = em.labels.numpy()
+
+@dataclass(frozen=True)
+class Joints:
+    """The joint stage's result: what the result file says about parts and joints, and the final part
+    labels and motions that the mesh stage and the renders read."""
+
+    joints: list[JointResult]
+    """One 1-DoF joint per movable part."""
+    parts: list[PartResult]
+    """Static body and movable parts (meshes not yet attached)."""
+    evidence: dict
+    """coarse_init, num_parts_estimated, em, joint_residuals (and free_space_relabel when it ran)."""
+    labels: np.ndarray
+    """[N] part of each canonical surfel."""
+    transforms: np.ndarray
+    """[K+1, 4, 4] each part's joint motion canonical -> other state (part 0 = identity)."""
+
+
+def joints_stage(scene, g: list, init, em: EMOutput, s: EMSettings) -> Joints:
+    """1-DoF joints of the EM's final parts (after the selection passes, gear.em.selection)."""
+    state = em.state
+    labels = state.labels.numpy()
     means = g[init.canonical].means.detach().double().numpy()
-    relabel = None
-    if s.free_space_relabel and views is not None:
-        from gear.em.relabel import free_space_relabel
-
-        labels, relabel = free_space_relabel(means, labels, dq_to_matrix(em.dqs.double()).numpy(), views[1],
-                                             s.free_space_margin * prep.scale, s.free_space_views)
     canon, other = scene.states[init.canonical].name, scene.states[1 - init.canonical].name
-    keep = [0]
-    for k in range(1, em.dqs.shape[0]):
-        n = int((labels == k).sum())
-        if n < s.min_part_surfels:
-            degraded.append(f"movable part {k} dropped: {n} surfels after EM (< {s.min_part_surfels})")
-            continue
-        keep.append(k)
-    remap = np.zeros(em.dqs.shape[0], dtype=np.int64)  # dropped parts fall back to static
-    remap[keep] = np.arange(len(keep))
-    new_labels = remap[labels]
     joints, transforms, residuals = [], [np.eye(4)], {}
-    for new_k, k in enumerate(keep[1:], start=1):
-        T_raw = dq_to_matrix(em.dqs[k].double()).numpy()
-        est = joint_from_transform(T_raw, means[new_labels == new_k].mean(0), np.radians(s.prismatic_threshold_deg),
-                                   em.joint_types[k])
+    for k in range(1, state.num_parts):
+        T_raw = dq_to_matrix(state.dqs[k].double()).numpy()
+        est = joint_from_transform(T_raw, means[labels == k].mean(0), np.radians(s.prismatic_threshold_deg),
+                                   state.types[k])
         # The result claims a 1-DoF joint: its motion is the joint's own (a revolute joint cannot slide
         # along its axis, a prismatic one cannot turn). What the raw EM motion had beyond that is evidence.
         T = est.transform()
-        residuals[f"dynamic_{new_k}"] = {"screw": float(est.screw), "raw_rotation_deg": float(np.degrees(est.rotation)),
-                                         "raw_transform": T_raw.tolist()}
-        joints.append(JointResult(part=new_k, type=est.type, axis=tuple(map(float, est.axis)),
-                                  origin=tuple(map(float, est.origin)), state_values={canon: 0.0, other: float(est.amount)},
+        residuals[f"dynamic_{k}"] = {"screw": float(est.screw), "raw_rotation_deg": float(np.degrees(est.rotation)),
+                                     "raw_transform": T_raw.tolist()}
+        joints.append(JointResult(part=k, type=est.type, axis=tuple(map(float, est.axis)),
+                                  origin=tuple(map(float, est.origin)),
+                                  state_values={canon: 0.0, other: float(est.amount)},
                                   transform=tuple(tuple(map(float, r)) for r in T)))
         transforms.append(T)
-    parts = [PartResult(index=i, name="static" if i == 0 else f"dynamic_{i}", num_surfels=int((new_labels == i).sum()))
-             for i in range(len(keep))]
-    evidence = {"coarse_init": init.evidence, "num_parts_estimated": len(keep) - 1,
-                "em": {"rotation_deg": em.rotation_deg, "joint_types": list(em.joint_types), "history": em.history},
-                "joint_residuals": residuals}
-    if relabel is not None:
-        evidence["free_space_relabel"] = relabel
-    prep.final = (new_labels, np.stack(transforms))
-    return joints, parts, evidence
+    parts = [PartResult(index=i, name="static" if i == 0 else f"dynamic_{i}", num_surfels=int((labels == i).sum()))
+             for i in range(state.num_parts)]
+    evidence = {"coarse_init": init.evidence, "num_parts_estimated": state.num_parts - 1,
+                "em": {**em.evidence["em"], "history": em.history}, "joint_residuals": residuals}
+    if "free_space_relabel" in em.evidence:
+        evidence["free_space_relabel"] = em.evidence["free_space_relabel"]
+    return Joints(joints, parts, evidence, labels, np.stack(transforms))
 
 
-def mesh_stage(scene, g: list, init, prep, parts: list, joints: list, s: MeshSettings, degraded: list, views=None):
-    """TSDF meshes of every part in both states, prismatic parts completed into hidden space; returns
-    (meshes {(part, state): trimesh}, parts, completion records)."""
-    from gear.io.result import PartResult, mesh_relpath
-    from gear.mesh.tsdf import part_meshes
+@dataclass(frozen=True)
+class Meshes:
+    """The mesh stage's result."""
 
-    labels, transforms = prep.final
+    meshes: dict
+    """{(part, state name): trimesh.Trimesh}."""
+    parts: list[PartResult]
+    """The joint stage's parts with their mesh paths."""
+    completion: dict
+    """{part name: sweep record} of the prismatic parts completed into hidden space."""
+    notes: list[str]
+    """Degradations."""
+
+
+def mesh_stage(scene, g: list, init, scale: float, jt: Joints, s: MeshSettings, views=None) -> Meshes:
+    """TSDF meshes of every part of ``jt`` (labels, motions) in both states, prismatic parts completed
+    into hidden space."""
     c = init.canonical
 
     def cams(st):
@@ -193,52 +202,50 @@ def mesh_stage(scene, g: list, init, prep, parts: list, joints: list, s: MeshSet
             v = [v[i] for i in np.linspace(0, len(v) - 1, s.max_views).round().astype(int)]
         return [cam.scaled(s.resolution_scale) for cam in v]
 
-    fused, notes = part_meshes(g[c].detach(), labels, transforms, cams(scene.states[c]), cams(scene.states[1 - c]),
-                               prep.scale, s)
-    degraded += notes
-    completion = (complete_stage(scene, g, init, labels, transforms, joints, fused, prep.scale, s, views)
-                  if s.complete_prismatic else {})
+    fused, notes = part_meshes(g[c].detach(), jt.labels, jt.transforms, cams(scene.states[c]),
+                               cams(scene.states[1 - c]), scale, s)
+    completion = {}
+    if s.complete_prismatic:
+        fused, completion = complete_stage(scene, g, init, jt, fused, scale, s, views)
     names = (scene.states[c].name, scene.states[1 - c].name)
     meshes, out_parts = {}, []
-    for p in parts:
+    for p in jt.parts:
         rel = {}
         if p.index in fused:
             for state, mesh in zip(names, fused[p.index]):
                 meshes[(p.index, state)] = mesh
                 rel[state] = mesh_relpath(p.index, state)
         out_parts.append(PartResult(p.index, p.name, p.num_surfels, rel))
-    return meshes, out_parts, completion
+    return Meshes(meshes, out_parts, completion, list(notes))
 
 
-def complete_stage(scene, g: list, init, labels: np.ndarray, transforms: np.ndarray, joints: list, fused: dict,
-                   scale: float, s: MeshSettings, views=None) -> dict:
-    """Sweep-complete every prismatic part's mesh into hidden space (gear.mesh.complete), in place in
-    ``fused`` {part: (canonical mesh, other mesh)}; returns {part name: sweep record}."""
-    from gear.mesh.complete import complete_prismatic
-
-    prismatic = [j for j in joints if j.type == "prismatic" and j.part in fused]
+def complete_stage(scene, g: list, init, jt: Joints, fused: dict, scale: float, s: MeshSettings,
+                   views=None) -> tuple[dict, dict]:
+    """Sweep-complete every prismatic part's mesh into hidden space (gear.mesh.complete). ``fused``
+    {part: (canonical mesh, other mesh)}; returns (fused with the completed parts, {part name: sweep
+    record})."""
+    prismatic = [j for j in jt.joints if j.type == "prismatic" and j.part in fused]
     if not prismatic:
-        return {}
+        return fused, {}
     c = init.canonical
     views = views if views is not None else depth_views(scene, init)
-    static = g[c].means.detach().double().numpy()[labels == 0]  # [S, 3] canonical static surfels
-    out = {}
+    static = g[c].means.detach().double().numpy()[jt.labels == 0]  # [S, 3] canonical static surfels
+    fused, out = dict(fused), {}
     for j in prismatic:
         canon, _ = fused[j.part]
         voxel = s.voxel_frac * scale
-        mesh, record = complete_prismatic(canon, np.asarray(j.axis), transforms[j.part], views, static, scale, voxel, s)
+        mesh, record = complete_prismatic(canon, np.asarray(j.axis), jt.transforms[j.part], views, static, scale,
+                                          voxel, s)
         other = mesh.copy()
-        other.apply_transform(transforms[j.part])
+        other.apply_transform(jt.transforms[j.part])
         fused[j.part] = (mesh, other)
         out[f"dynamic_{j.part}"] = record
-    return out
+    return fused, out
 
 
 def check_motion(init, num_parts: int | None) -> None:
     """Stop before EM when the coarse init finds no moving part (NoMotionError) or fewer moving parts
     than ``num_parts`` even with its relaxed thresholds (NumPartsError)."""
-    from gear.errors import NoMotionError, NumPartsError
-
     if init.num_parts == 0:
         raise NoMotionError("no part moves between the two states: the coarse init found no moving cluster "
                             f"(dynamic voxels per state: {init.evidence.get('dynamic')})")
@@ -254,8 +261,6 @@ def reconstruct(scene, settings: PipelineSettings, num_parts: int | None = None,
     Returns (ArticulationResult, meshes) with meshes {(part, state name): trimesh.Trimesh}. When
     ``out_dir`` is given, part-segmentation renders (renders/*.png) and surfels.npz are written there
     (the caller writes result.json and the meshes with gear.io.result.save_result)."""
-    from gear.io.result import ArticulationResult
-
     say = progress or (lambda msg: log.info(msg))
     timer = _Timer()
     degraded: list[str] = list(getattr(scene, "notes", ()) or ())
@@ -266,22 +271,22 @@ def reconstruct(scene, settings: PipelineSettings, num_parts: int | None = None,
         init = init_stage(scene, g, num_parts, settings.init)
     check_motion(init, num_parts)
     degraded += list(init.evidence.get("degraded", []) if isinstance(init.evidence, dict) else [])
+    need_views = settings.em.free_space.enabled or settings.mesh.complete_prismatic
+    views = depth_views(scene, init) if need_views else None
     with timer("em"):
-        em, prep = em_stage(scene, g, init, settings.em, degraded, say)
-    views = depth_views(scene, init) if settings.em.free_space_relabel or settings.mesh.complete_prismatic else None
-    joints, parts, evidence = joints_stage(scene, g, init, em, prep, settings.em, degraded, views)
+        em, prep = em_stage(scene, g, init, settings.em, say, views)
+    degraded += prep.notes + em.notes
+    jt = joints_stage(scene, g, init, em, settings.em)
     with timer("meshes"):
-        meshes, parts, completion = mesh_stage(scene, g, init, prep, parts, joints, settings.mesh, degraded, views)
-    if completion:
-        evidence["mesh_completion"] = completion
+        ms = mesh_stage(scene, g, init, prep.scale, jt, settings.mesh, views)
+    degraded += ms.notes
+    evidence = dict(jt.evidence, mesh_completion=ms.completion) if ms.completion else jt.evidence
     if out_dir:
-        from gear.em.renders import write_segmentation
-
         with timer("renders"):
-            write_segmentation(out_dir, scene, g[init.canonical].detach(), prep)
+            write_segmentation(out_dir, scene, g[init.canonical].detach(), init.canonical, jt.labels, jt.transforms)
     result = ArticulationResult(
-        canonical_state=scene.states[init.canonical].name, parts=tuple(parts), joints=tuple(joints),
+        canonical_state=scene.states[init.canonical].name, parts=tuple(ms.parts), joints=tuple(jt.joints),
         num_parts_given=num_parts, evidence=evidence, region_source=prep.region_source,
         degraded=tuple(dict.fromkeys(degraded)), timings=dict(timer.t), settings=settings.to_dict(),
         selection=em.selection, source=getattr(scene, "root", ""))
-    return result, meshes
+    return result, ms.meshes

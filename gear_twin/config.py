@@ -19,12 +19,6 @@ import tomllib
 import types
 import typing
 
-from gear.em.settings import EMSettings
-from gear.init.settings import InitSettings
-from gear.mesh.tsdf import MeshSettings
-from gear.recon.fit import ReconSettings
-from gear.reconstruct import PipelineSettings
-
 CONFIG_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
 
 
@@ -144,19 +138,12 @@ def settings_dict(settings) -> dict:
     return dataclasses.asdict(settings)
 
 
-def pipeline_settings(preset: str | None = "fast", overrides: dict | None = None, seed: int | None = None) -> PipelineSettings:
-    """Settings from a preset (name or TOML path) plus ``--set``-style overrides ({section: {field: v}});
-    ``seed`` sets every stage's seed field that exists."""
-    table = merge(load_preset(preset) if preset else {}, overrides or {})
-    known = {"recon", "init", "em", "mesh", "export", "check"}
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise ValueError(f"unknown settings section(s) {unknown}; known: {sorted(known)}")
-    out = {}
-    for name, cls in (("recon", ReconSettings), ("init", InitSettings), ("em", EMSettings),
-                      ("mesh", MeshSettings)):
-        st = apply_overrides(cls(), table.get(name))
-        if seed is not None and "seed" in {f.name for f in dataclasses.fields(st)}:
-            st = dataclasses.replace(st, seed=int(seed))
-        out[name] = st
-    return PipelineSettings(**out)
+def section_settings(cls, section: str, preset: str | None, sets: typing.Iterable[str] | None, command: str):
+    """Settings ``cls()`` of one section from a preset's table ``[section]`` and ``--set section.x=v`` flags,
+    for a command that takes only that section (``command`` names it in the error)."""
+    over = parse_set(sets or [])
+    other = sorted(set(over) - {section})
+    if other:
+        raise ValueError(f"gear-twin {command} only takes --set {section}.<field>=...; got sections {other}")
+    table = merge(load_preset(preset) if preset else {}, over).get(section, {})
+    return apply_overrides(cls(), table)

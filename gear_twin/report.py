@@ -17,6 +17,10 @@ import math
 import os
 
 import numpy as np
+from PIL import Image, ImageDraw
+
+from sim_checks import html_section
+from twin.report import ExportReport
 
 FILES = "report_files"
 PALETTE = ((150, 150, 150), (230, 64, 51), (51, 140, 230), (64, 191, 77), (242, 179, 38), (166, 89, 217),
@@ -57,8 +61,6 @@ def settings_toml(sections: dict[str, dict], header: str = "") -> str:
 
 def write_settings(out_dir: str, eff) -> None:
     """settings.json (flags + every section) and settings.toml (replayable with --preset)."""
-    from gear_twin.cli.build import write_json
-
     sections = eff.sections()
     write_json(os.path.join(out_dir, "settings.json"), {"run": eff.run, "settings": sections})
     head = ("Effective settings of a `gear-twin build` run. Repeat it with\n"
@@ -71,8 +73,6 @@ def write_settings(out_dir: str, eff) -> None:
 
 # ----------------------------------------------------------------------------- images
 def _save(img: np.ndarray, path: str) -> None:
-    from PIL import Image
-
     Image.fromarray(np.clip(np.asarray(img) * 255.0, 0, 255).round().astype(np.uint8)).save(path)
 
 
@@ -154,8 +154,6 @@ def best_view(views, result) -> int:
 
 def axis_image(views, i: int, result, diag: float, canonical: bool, path: str, min_px: int = 384) -> None:
     """Input view i with the joint axes drawn over it (projected with the view's own camera)."""
-    from PIL import Image, ImageDraw
-
     cam = views.cameras[i]
     base = Image.fromarray((np.clip(_on_white(views, i), 0, 1) * 255).astype(np.uint8))
     f = max(1, int(math.ceil(min_px / max(cam.width, cam.height))))
@@ -213,14 +211,14 @@ def _vec(v) -> str:
     return "(" + ", ".join(f"{float(x):+.4f}" for x in v) + ")"
 
 
-def joint_rows(asset_report: dict) -> list[list]:
+def joint_rows(asset_report: ExportReport) -> list[list]:
     rows = []
-    for name, j in asset_report.get("joints", {}).items():
-        rev = j["type"] == "revolute"
+    for name, j in asset_report.joints.items():
+        rev = j.type == "revolute"
         val = lambda x: f"{math.degrees(x):.3f}°" if rev else f"{x:.5f}"  # noqa: E731
-        vals = ", ".join(f"{s} {val(v)}" for s, v in j.get("state_values", {}).items())
-        rows.append([name, j["type"], f"{j['parent']} → {j['child']}", _vec(j["axis"]), _vec(j["origin"]), vals,
-                     f"[{val(j['limits'][0])}, {val(j['limits'][1])}]"])
+        vals = ", ".join(f"{s} {val(v)}" for s, v in j.state_values.items())
+        rows.append([name, j.type, f"{j.parent} → {j.child}", _vec(j.axis), _vec(j.origin), vals,
+                     f"[{val(j.limits[0])}, {val(j.limits[1])}]"])
     return rows
 
 
@@ -231,9 +229,7 @@ def timing_rows(outcome, result, check) -> list[list]:
     return rows
 
 
-def write_html(out_dir: str, scene, result, asset_report: dict, check, outcome, pre: dict, sections: dict) -> str:
-    from sim_checks import html_section
-
+def write_html(out_dir: str, scene, result, asset_report: ExportReport, check, outcome, pre: dict, sections: dict) -> str:
     esc = html.escape
     files = os.path.join(out_dir, FILES)
     os.makedirs(files, exist_ok=True)
@@ -276,10 +272,8 @@ def write_html(out_dir: str, scene, result, asset_report: dict, check, outcome, 
     return path
 
 
-def write_outputs(out_dir: str, scene, result, asset_report: dict, check, eff, outcome, pre: dict) -> str:
+def write_outputs(out_dir: str, scene, result, asset_report: ExportReport, check, eff, outcome, pre: dict) -> str:
     """Every file of the build besides the asset, result and check (see module doc)."""
-    from gear_twin.cli.build import write_json
-
     write_settings(out_dir, eff)
     status = {"status": "passed" if outcome.passed else "failed", "failures": outcome.failures,
               "degraded": outcome.degraded, "timings": outcome.timings, "precheck": pre,
@@ -291,3 +285,16 @@ def write_outputs(out_dir: str, scene, result, asset_report: dict, check, eff, o
             f.write("This asset failed its simulation check (see report.html / check/report.json):\n"
                     + "".join(f"- {x}\n" for x in outcome.failures))
     return write_html(out_dir, scene, result, asset_report, check, outcome, pre, eff.sections())
+
+
+def write_json(path: str, data) -> None:
+    """json.dump with numpy scalars/arrays converted."""
+    def conv(x):
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+        if isinstance(x, (np.floating, np.integer)):
+            return x.item()
+        return str(x)
+
+    with open(path, "w") as f:
+        json.dump(data, f, indent=2, default=conv)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from gear.maths import joint_transform, rotation_angle
@@ -112,8 +113,6 @@ def depth_edges(d_sim: np.ndarray, a_sim: np.ndarray, radius: int, slope: float,
     silhouette's border (background counts as infinitely far). A discontinuity is a depth range inside the
     (2 radius + 1)² window above ``slope`` × the window's width in scene units at that depth (z 2r / f):
     surfaces steeper than atan(slope) to the image plane count as edges too."""
-    import cv2
-
     if radius <= 0:
         return np.zeros(d_sim.shape, bool)
     fg = a_sim > thresh

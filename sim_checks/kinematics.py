@@ -15,10 +15,16 @@ import os
 import re
 from dataclasses import dataclass, replace
 
+import mujoco
 import numpy as np
 
+from gear.io.result import ArticulationResult, load_result
+from sim_checks import mujoco as mj
+from sim_checks import pybullet as pb
+from sim_checks.asset import AssetFiles, Loaded
 from sim_checks.compare import RefJoint, chain_motions, inv, motion_between, motion_error, screw_pitch
 from sim_checks.report import Check, bound, flag
+from sim_checks.settings import CheckSettings, KinematicsSettings
 
 log = logging.getLogger(__name__)
 STATES = ("start", "end")
@@ -45,15 +51,14 @@ class Setup:
     """Label of the reference motion's source."""
     ref_motion: dict
     """Link -> [4, 4] expected world motion from 'start' to 'end'."""
-    files: object
-    """The AssetFiles checked."""
+    files: AssetFiles
+    """The asset checked."""
 
 
-def setup(files, loaded, result, checks: list[Check], messages: list[str]) -> Setup | None:
+def setup(files: AssetFiles, loaded: Loaded, result: ArticulationResult | str | None, checks: list[Check],
+          messages: list[str]) -> Setup | None:
     """Joint table, keyframe values, sizes and the reference motion; None (with failing rows) when no
     MuJoCo model loaded at all."""
-    from sim_checks import mujoco as mj
-
     model = loaded.mj_mjcf if loaded.mj_mjcf is not None else loaded.mj_urdf
     if model is None:
         checks.append(flag("kinematics", "joints", False, "neither the MJCF nor the URDF loaded in MuJoCo"))
@@ -81,32 +86,28 @@ def setup(files, loaded, result, checks: list[Check], messages: list[str]) -> Se
 
 
 def _boxes(model, q):
-    import mujoco
-
-    from sim_checks import mujoco as mj
-
     data = mujoco.MjData(model)
     mj.set_q(model, data, q)
     return mj.geom_boxes(model, data)
 
 
-def _values_from_source(files, result, joints, q):
+def _values_from_source(files: AssetFiles, result, joints, q):
     """Fill missing state values from the export report's joint table (or the result)."""
-    rep = (files.export_report or {}).get("joints", {})
+    rep = files.export_report.joints if files.export_report else {}
     for s in STATES:
         for j in joints:
             if j.name not in q[s] and j.name in rep:
-                q[s][j.name] = float(rep[j.name]["state_values"][s])
+                q[s][j.name] = float(rep[j.name].state_values[s])
     return q
 
 
-def source_result(files) -> str | None:
+def source_result(files: AssetFiles) -> str | None:
     """The result folder the asset was exported from, when its export report records one that exists."""
-    d = ((files.export_report or {}).get("meta") or {}).get("result_dir")
+    d = files.export_report.meta.get("result_dir") if files.export_report else None
     return d if d and os.path.isfile(os.path.join(d, "result.json")) else None
 
 
-def reference_motion(files, result, joints, q, messages: list[str], use_source: bool = True) -> tuple[str, dict]:
+def reference_motion(files: AssetFiles, result, joints, q, messages: list[str], use_source: bool = True) -> tuple[str, dict]:
     """(label, {link: [4, 4] motion start -> end}) from the result (given, or recorded by the export), else
     the export report's joint table, else the MJCF."""
     if result is None and use_source and source_result(files):
@@ -114,10 +115,10 @@ def reference_motion(files, result, joints, q, messages: list[str], use_source: 
         messages.append(f"reference motion: the result the asset was exported from ({result})")
     if result is not None:
         return _result_motion(files, result, joints, messages)
-    rep = (files.export_report or {}).get("joints")
+    rep = files.export_report.joints if files.export_report else {}
     if rep:
-        ref = [RefJoint(n, r["type"], r["parent"], r["child"], np.asarray(r["axis"], float),
-                        np.asarray(r["origin"], float), tuple(r["limits"]), dict(r["state_values"]))
+        ref = [RefJoint(n, r.type, r.parent, r.child, np.asarray(r.axis, float), np.asarray(r.origin, float),
+                        tuple(r.limits), dict(r.state_values))
                for n, r in rep.items()]
         return "export_report.json (the joint table of the exported model)", _chain_between(
             ref, {s: {j.name: j.values[s] for j in ref} for s in STATES})
@@ -131,10 +132,8 @@ def _chain_between(joints, q) -> dict:
     return {k: b[k] @ inv(a[k]) for k in b}
 
 
-def _result_motion(files, result, joints, messages) -> tuple[str, dict]:
+def _result_motion(files: AssetFiles, result, joints, messages) -> tuple[str, dict]:
     """Part motions of an ArticulationResult (capture frame) in the asset frame, mapped to links by name."""
-    from gear.io.result import load_result
-
     label = "result"
     if isinstance(result, (str, os.PathLike)):
         label = f"result:{os.fspath(result)}"
@@ -167,15 +166,13 @@ def result_link_names(result, links) -> dict[int, str]:
     return out
 
 
-def loader_motions(setup: Setup, loaded, settings) -> dict[str, dict]:
+def loader_motions(setup: Setup, loaded: Loaded, settings: CheckSettings) -> dict[str, dict]:
     """'{loader}/{mode}' -> {link: motion start -> end}; a loader that failed is absent. Modes: 'qpos'
     (joints set) and 'servo' (driven by position control from the start values, gravity on)."""
-    from sim_checks import mujoco as mj
-    from sim_checks import pybullet as pb
-
     qa, qb = setup.q[STATES[0]], setup.q[STATES[1]]
     out = {}
-    omega = 2 * np.pi * settings.servo_hz
+    kin = settings.kinematics
+    omega = 2 * np.pi * kin.servo_hz
     for label, model, path in (("mujoco-mjcf", loaded.mj_mjcf, setup.files.mjcf),
                                ("mujoco-urdf", loaded.mj_urdf, setup.files.urdf)):
         if model is None:
@@ -189,21 +186,21 @@ def loader_motions(setup: Setup, loaded, settings) -> dict[str, dict]:
             log.warning("could not add servos to %s: %s", path, servo.messages)
             continue
         omega_ok = min(omega, 0.3 / servo.model.opt.timestep)  # explicit stiffness: keep ω·dt small
-        Xs, warns = mj.drive(servo.model, qa, qb, setup.links, omega=omega_ok, ramp_s=settings.ramp_s,
-                             settle_s=settings.settle_s, feedforward=settings.gravity_feedforward)
+        Xs, warns = mj.drive(servo.model, qa, qb, setup.links, omega=omega_ok, ramp_s=kin.ramp_s,
+                             settle_s=kin.settle_s, feedforward=settings.gravity_feedforward)
         out[f"{label}/servo"] = {k: motion_between(Xa[k], Xs[k]) for k in Xa if k in Xs}
         out[f"{label}/servo"]["_notes"] = warns
     if loaded.pb is not None:
         s = loaded.pb
         Xa, Xb = pb.posed(s, qa), pb.posed(s, qb)
         out["pybullet-urdf/qpos"] = {k: motion_between(Xa[k], Xb[k]) for k in setup.links if k in Xa and k in Xb}
-        Xs = pb.drive(s, qa, qb, ramp_s=settings.ramp_s, settle_s=settings.settle_s,
+        Xs = pb.drive(s, qa, qb, ramp_s=kin.ramp_s, settle_s=kin.settle_s,
                       force_scale=settings.pybullet_force_scale)
         out["pybullet-urdf/servo"] = {k: motion_between(Xa[k], Xs[k]) for k in setup.links if k in Xa and k in Xs}
     return out
 
 
-def _compare(group: str, name: str, motions: dict, ref: dict, setup: Setup, settings) -> list[Check]:
+def _compare(group: str, name: str, motions: dict, ref: dict, setup: Setup, settings: KinematicsSettings) -> list[Check]:
     """Two rows (rotation, translation): the worst link of ``motions`` vs ``ref``."""
     worst_r, worst_t, where_r, where_t, missing = 0.0, 0.0, "", "", []
     for link in setup.links:
@@ -228,7 +225,7 @@ def _compare(group: str, name: str, motions: dict, ref: dict, setup: Setup, sett
     return rows
 
 
-def limit_rows(setup: Setup, loaded) -> list[Check]:
+def limit_rows(setup: Setup, loaded: Loaded) -> list[Check]:
     """One row per joint: every observed state value lies inside the MJCF range and the URDF limits."""
     urdf = {n: (v[2], v[3]) for n, v in loaded.pb.joints.items()} if loaded.pb is not None else {}
     rows = []
@@ -246,7 +243,7 @@ def limit_rows(setup: Setup, loaded) -> list[Check]:
     return rows
 
 
-def joint_table_row(setup: Setup, loaded) -> Check:
+def joint_table_row(setup: Setup, loaded: Loaded) -> Check:
     """The URDF (as PyBullet reads it) declares the same joints, types and limits as the MJCF."""
     if loaded.pb is None:
         return flag("agreement", "joint-table", False, "the URDF did not load in PyBullet")
@@ -264,14 +261,14 @@ def joint_table_row(setup: Setup, loaded) -> Check:
     return flag("agreement", "joint-table", not bad, "; ".join(bad) or f"{len(setup.joints)} joints agree")
 
 
-def run(setup: Setup, loaded, settings, checks: list[Check]) -> None:
+def run(setup: Setup, loaded: Loaded, settings: CheckSettings, checks: list[Check]) -> None:
     """Kinematics and agreement rows."""
     checks.extend(limit_rows(setup, loaded))
     checks.append(joint_table_row(setup, loaded))
     motions = loader_motions(setup, loaded, settings)
     for key, m in motions.items():
         notes = m.pop("_notes", [])
-        rows = _compare("kinematics", key, m, setup.ref_motion, setup, settings)
+        rows = _compare("kinematics", key, m, setup.ref_motion, setup, settings.kinematics)
         checks.extend(replace(c, detail="; ".join([c.detail] + notes)) for c in rows)
         warns = [n for n in notes if n.startswith("mjWARN")]
         if warns:
@@ -279,7 +276,7 @@ def run(setup: Setup, loaded, settings, checks: list[Check]) -> None:
     for key, m in motions.items():
         base = "mujoco-mjcf/" + key.split("/")[1]
         if not key.startswith("mujoco-mjcf") and base in motions:
-            rows = _compare("agreement", key, m, motions[base], setup, settings)
+            rows = _compare("agreement", key, m, motions[base], setup, settings.kinematics)
             checks.extend(replace(c, detail=f"vs {base}; {c.detail}") for c in rows)
     for label in ("mujoco-mjcf", "mujoco-urdf", "pybullet-urdf"):
         if f"{label}/qpos" not in motions:

@@ -11,13 +11,13 @@ import logging
 import warnings
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from sim_checks.compare import RefJoint, Run, pose
-from sim_checks.pybullet import capture_fds
+from sim_checks.stdio import capture_fds
 
 log = logging.getLogger(__name__)
-
 
 
 @dataclass(frozen=True)
@@ -33,8 +33,6 @@ class Loaded:
 def load(path: str, spec_edit=None) -> Loaded:
     """Compile an MJCF or URDF file. ``spec_edit(spec)`` may modify the MjSpec before compiling (used to
     add servos). Every message is kept; a failure returns model None."""
-    import mujoco
-
     msgs: list[str] = []
     model = None
     with warnings.catch_warnings(record=True) as caught, capture_fds() as out:
@@ -54,15 +52,11 @@ def load(path: str, spec_edit=None) -> Loaded:
 
 def warning_text(data) -> list[str]:
     """Names and counts of every MuJoCo runtime warning raised so far (menagerie: warnings are failures)."""
-    import mujoco
-
     return [f"{mujoco.mjtWarning(i).name}: count={int(n)}" for i, n in enumerate(data.warning.number) if n]
 
 
 def joints(model) -> list[int]:
     """Ids of the hinge and slide joints (the articulation); free/ball joints are not part of a twin."""
-    import mujoco
-
     keep = {int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)}
     return [j for j in range(model.njnt) if int(model.jnt_type[j]) in keep]
 
@@ -70,8 +64,6 @@ def joints(model) -> list[int]:
 def joint_table(model, states: tuple[str, ...] = ("start", "end")) -> tuple[list[RefJoint], list[str]]:
     """The compiled model's joints in the world frame at the reference configuration, with the keyframe
     values named after ``states``. Returns (joints, problems)."""
-    import mujoco
-
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     keys = {model.key(k).name: model.key_qpos[k] for k in range(model.nkey)}
@@ -93,8 +85,6 @@ def joint_table(model, states: tuple[str, ...] = ("start", "end")) -> tuple[list
 
 def set_q(model, data, q: dict[str, float]) -> None:
     """qpos = qpos0 + value for the named joints (others at qpos0), zero velocity, forward kinematics."""
-    import mujoco
-
     data.qpos[:] = model.qpos0
     data.qvel[:] = 0
     for name, v in q.items():
@@ -105,8 +95,6 @@ def set_q(model, data, q: dict[str, float]) -> None:
 
 def link_poses(model, data, links) -> dict[str, np.ndarray]:
     """Link name -> [4, 4] world pose of the body frame (links MuJoCo fused into the world are omitted)."""
-    import mujoco
-
     out = {}
     for name in links:
         b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
@@ -117,8 +105,6 @@ def link_poses(model, data, links) -> dict[str, np.ndarray]:
 
 def posed(model, q: dict[str, float], links) -> dict[str, np.ndarray]:
     """Link poses with the joints set directly to ``q``."""
-    import mujoco
-
     data = mujoco.MjData(model)
     set_q(model, data, q)
     return link_poses(model, data, links)
@@ -126,8 +112,6 @@ def posed(model, q: dict[str, float], links) -> dict[str, np.ndarray]:
 
 def geom_boxes(model, data) -> dict[str, np.ndarray]:
     """Body name -> [2, 3] world AABB of its (non-plane) geoms in the current configuration ('' = world)."""
-    import mujoco
-
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)  # [8, 3]
     boxes: dict[str, list] = {}
     for g in range(model.ngeom):
@@ -143,8 +127,6 @@ def geom_boxes(model, data) -> dict[str, np.ndarray]:
 
 def add_servos(spec, names: list[str]) -> None:
     """MjSpec edit: one position actuator per named joint (unit gains; ``set_servo_gains`` scales them)."""
-    import mujoco
-
     for n in names:
         a = spec.add_actuator()
         a.name = f"gear_check_servo_{n}"
@@ -157,8 +139,6 @@ def add_servos(spec, names: list[str]) -> None:
 def set_servo_gains(model, data, omega: float, zeta: float = 1.0) -> np.ndarray:
     """Critically damped servos: kp = M_jj * omega^2, kv = 2 zeta M_jj omega from the joint-space inertia at
     the current configuration; implicit damping (implicitfast) so stiff gains stay stable. Returns kp [nu]."""
-    import mujoco
-
     M = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, M)
     kp = np.zeros(model.nu)
@@ -175,8 +155,6 @@ def set_servo_gains(model, data, omega: float, zeta: float = 1.0) -> np.ndarray:
 def servo_step(model, data, targets: np.ndarray, kp: np.ndarray, feedforward: bool) -> None:
     """One step with actuator i tracking ``targets[i]`` (joint displacement); with ``feedforward`` the
     bias force (gravity + Coriolis) at the current state is added through the servo's set-point."""
-    import mujoco
-
     for i in range(model.nu):
         j = model.actuator_trnid[i, 0]
         ctrl = model.qpos0[model.jnt_qposadr[j]] + targets[i]
@@ -190,8 +168,6 @@ def drive(model, q_from: dict[str, float], q_to: dict[str, float], links, *, ome
           ramp_s: float, settle_s: float, feedforward: bool) -> tuple[dict[str, np.ndarray], list[str]]:
     """Start at ``q_from``, ramp the servo targets linearly to ``q_to`` over ``ramp_s`` s, hold ``settle_s`` s
     with gravity on; return the final link poses and notes (runtime warnings, contacts still active). ``model`` must carry ``add_servos``."""
-    import mujoco
-
     model = copy.copy(model)  # gains and integrator are set on a private copy
     data = mujoco.MjData(model)
     set_q(model, data, q_from)
@@ -215,8 +191,6 @@ def simulate(model, q_start: dict[str, float], seconds: float, targets=None, *, 
              feedforward: bool = False) -> Run:
     """Run ``seconds`` from ``q_start``; with ``targets(t) -> [nu]`` the servos track them (model must carry
     ``add_servos``), otherwise the joints are free (actuators, if any, disabled)."""
-    import mujoco
-
     model = copy.copy(model)
     data = mujoco.MjData(model)
     set_q(model, data, q_start)
@@ -263,8 +237,6 @@ def penetration(model, relaxed, q: dict[str, float], adjacent: set) -> tuple[flo
     """Deepest penetration at joint values ``q`` over (a) every pair ``model`` really collides and (b) every
     non-adjacent pair of ``relaxed`` (the same asset without contact excludes; parent-child filtering is
     switched off here and ``adjacent`` body-name pairs skipped). Returns (depth >= 0, 'body_a/body_b')."""
-    import mujoco
-
     data = mujoco.MjData(model)
     set_q(model, data, q)
     d1, w1, _ = contacts(model, data)

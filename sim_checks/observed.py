@@ -13,10 +13,18 @@ from __future__ import annotations
 import logging
 import os
 
+import cv2
 import numpy as np
+from PIL import Image
 
+from gear.io.loader import load_scene
+from gear.io.types import Camera
+from sim_checks.asset import AssetFiles
 from sim_checks.compare import depth_edges, depth_mae, error_map, side_by_side, silhouette_iou
+from sim_checks.kinematics import Setup
+from sim_checks.render import RenderJob, render_jobs
 from sim_checks.report import Check, bound, flag
+from sim_checks.settings import CheckSettings, ObservedSettings
 
 log = logging.getLogger(__name__)
 MIN_PART_PIXELS = 20
@@ -28,7 +36,7 @@ def select_views(scene, state: int, which: str, max_views: int):
     st = scene.state(state)
     splits = {"train": [st.train], "test": [st.test], "all": [st.train, st.test]}
     if which not in splits:
-        raise ValueError(f"CheckSettings.views must be 'train', 'test' or 'all', not {which!r}")
+        raise ValueError(f"CheckSettings.observed.views must be 'train', 'test' or 'all', not {which!r}")
     parts = [v for v in splits[which] if len(v)]
     cams = [c for v in parts for c in v.cameras]
     names = [f"{'test' if v is st.test else 'train'}_{n or i}" for v in parts
@@ -44,8 +52,6 @@ def select_views(scene, state: int, which: str, max_views: int):
 
 def resize_obs(rgb, alpha, depth, w: int, h: int):
     """Area-average an observation to (h, w); depth averages only measured pixels (0 stays 'none')."""
-    import cv2
-
     if rgb.shape[:2] == (h, w):
         return rgb, alpha, depth
     valid = (depth > 0).astype(np.float32)
@@ -57,10 +63,8 @@ def resize_obs(rgb, alpha, depth, w: int, h: int):
     return r, a, d
 
 
-def in_asset_frame(cam, W: np.ndarray, scale: float):
+def in_asset_frame(cam: Camera, W: np.ndarray, scale: float) -> Camera:
     """The capture camera moved into the asset frame (c2w' = W c2w) and resized by ``scale``."""
-    from gear.io.types import Camera
-
     c = cam.scaled(scale) if scale != 1.0 else cam
     return Camera(c.width, c.height, c.fx, c.fy, c.cx, c.cy, W @ c.c2w)
 
@@ -79,7 +83,7 @@ def compare_view(obs, sim, parts: tuple[str, ...], focal: float, edge_px: int = 
     return {"iou": iou, "depth_mae": mae, "depth_pixels": n, "part_depth_mae": per_part}
 
 
-def _state_rows(state: str, views: list[dict], names: list[str], diag: float, settings) -> list[Check]:
+def _state_rows(state: str, views: list[dict], names: list[str], diag: float, settings: ObservedSettings) -> list[Check]:
     ious = np.array([v["iou"] for v in views])
     maes = np.array([v["depth_mae"] for v in views], float)
     w = int(np.argmin(ious))
@@ -106,16 +110,15 @@ def _state_rows(state: str, views: list[dict], names: list[str], diag: float, se
     return rows
 
 
-def run(files, obj_dir: str, setup, settings, checks: list[Check], messages: list[str],
-        out_dir: str | None) -> tuple[dict, list[str]]:
+def run(files: AssetFiles, obj_dir: str, setup: Setup | None, settings: CheckSettings, checks: list[Check],
+        messages: list[str], out_dir: str | None) -> tuple[dict, list[str]]:
     """Observed rows for both states; returns (per-view numbers, written image paths relative to out_dir)."""
-    from gear.io.loader import load_scene
-
+    o = settings.observed
     if setup is None or not setup.parts:
         checks.append(flag("observed", "render", False, "the MJCF did not load: nothing to render"))
         return {}, []
     try:
-        scene = load_scene(obj_dir, load_test=settings.views != "train")
+        scene = load_scene(obj_dir, load_test=o.views != "train")
     except Exception as e:  # SceneError lists every problem of the capture
         checks.append(flag("observed", "capture", False, f"cannot load the capture {obj_dir}: {e}"))
         return {}, []
@@ -124,25 +127,23 @@ def run(files, obj_dir: str, setup, settings, checks: list[Check], messages: lis
         if st.name not in setup.q:
             checks.append(flag("observed", f"{st.name}/render", False, f"the asset carries no joint values for {st.name!r}"))
             continue
-        cams, rgb, alpha, depth, names = select_views(scene, s, settings.views, settings.max_views)
+        cams, rgb, alpha, depth, names = select_views(scene, s, o.views, o.max_views)
         if not cams:
-            checks.append(flag("observed", f"{st.name}/views", False, f"the capture has no {settings.views} views"))
+            checks.append(flag("observed", f"{st.name}/views", False, f"the capture has no {o.views} views"))
             continue
-        cams = [in_asset_frame(c, files.world_from_capture, settings.render_scale) for c in cams]
+        cams = [in_asset_frame(c, files.world_from_capture, o.render_scale) for c in cams]
         picked[st.name] = (cams, rgb, alpha, depth, names)
     sims = render_states(files.mjcf, picked, setup, checks)
     per_view, images = {}, []
     for state, sim in sims.items():
-        rows, per_view[state], imgs = compare_state(state, picked[state], sim, setup, settings, out_dir)
+        rows, per_view[state], imgs = compare_state(state, picked[state], sim, setup, o, out_dir)
         checks.extend(rows)
         images += imgs
     return per_view, images
 
 
-def render_states(mjcf: str, picked: dict, setup, checks: list[Check]) -> dict:
+def render_states(mjcf: str, picked: dict, setup: Setup, checks: list[Check]) -> dict:
     """State -> rendered views, all states in one batch (one compiled model and GL context)."""
-    from sim_checks.render import RenderJob, render_jobs
-
     if not picked:
         return {}
     try:
@@ -153,7 +154,7 @@ def render_states(mjcf: str, picked: dict, setup, checks: list[Check]) -> dict:
     return dict(zip(picked, out))
 
 
-def compare_state(state: str, picked, sims, setup, settings, out_dir):
+def compare_state(state: str, picked, sims, setup: Setup, settings: ObservedSettings, out_dir: str | None):
     """Rows, per-view numbers and images of one state."""
     cams, rgb, alpha, depth, names = picked
     views, obs_all = [], []
@@ -169,8 +170,6 @@ def compare_state(state: str, picked, sims, setup, settings, out_dir):
 
 def write_images(out_dir, state: str, views, obs_all, sims, diag: float, count: int) -> list[str]:
     """Side-by-side PNGs of the ``count`` lowest-IoU views; paths relative to ``out_dir``."""
-    from PIL import Image
-
     if not out_dir or count <= 0:
         return []
     os.makedirs(os.path.join(out_dir, "check_images"), exist_ok=True)

@@ -9,7 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim_checks import mujoco as mj
+from sim_checks import pybullet as pb
+from sim_checks.asset import Loaded
+from sim_checks.kinematics import Setup
 from sim_checks.report import Check, bound, flag
+from sim_checks.settings import CheckSettings, PhysicsSettings
 
 STATES = ("start", "end")
 
@@ -32,7 +37,7 @@ def random_schedule(names: list[str], limits: dict, seconds: float, period: floa
     return at
 
 
-def _run_rows(sim: str, run: str, res, setup, settings) -> list[Check]:
+def _run_rows(sim: str, run: str, res, setup: Setup, settings: PhysicsSettings) -> list[Check]:
     """finite / speed / limits rows of one run."""
     types = {j.name: j.type for j in setup.joints}
     limits = {j.name: j.limits for j in setup.joints}
@@ -54,9 +59,8 @@ def _run_rows(sim: str, run: str, res, setup, settings) -> list[Check]:
     return rows
 
 
-def _mujoco_runs(setup, loaded, settings, checks: list[Check]) -> None:
-    from sim_checks import mujoco as mj
-
+def _mujoco_runs(setup: Setup, loaded: Loaded, settings: CheckSettings, checks: list[Check]) -> None:
+    phys = settings.physics
     model = loaded.mj_mjcf
     path = setup.files.mjcf
     if model is None:
@@ -64,25 +68,25 @@ def _mujoco_runs(setup, loaded, settings, checks: list[Check]) -> None:
         return
     q0 = setup.q[STATES[0]]
     names = [j.name for j in setup.joints]
-    free = mj.simulate(model, q0, settings.sim_seconds)
-    checks.extend(_run_rows("mujoco", "free", free, setup, settings))
+    free = mj.simulate(model, q0, phys.sim_seconds)
+    checks.extend(_run_rows("mujoco", "free", free, setup, phys))
     servo = mj.load(path, spec_edit=lambda s: mj.add_servos(s, names))
     if servo.model is None:
         checks.append(flag("physics", "mujoco/random/finite", False, "; ".join(servo.messages)))
     else:
         order = [servo.model.joint(servo.model.actuator_trnid[i, 0]).name for i in range(servo.model.nu)]
-        sched = random_schedule(names, {j.name: j.limits for j in setup.joints}, settings.sim_seconds,
-                                settings.target_period_s, settings.seed)
-        res = mj.simulate(servo.model, q0, settings.sim_seconds, targets=lambda t: np.array([sched(t)[n] for n in order]),
-                          omega=2 * np.pi * settings.random_servo_hz, feedforward=settings.gravity_feedforward)
-        checks.extend(_run_rows("mujoco", "random", res, setup, settings))
+        sched = random_schedule(names, {j.name: j.limits for j in setup.joints}, phys.sim_seconds,
+                                phys.target_period_s, settings.seed)
+        res = mj.simulate(servo.model, q0, phys.sim_seconds, targets=lambda t: np.array([sched(t)[n] for n in order]),
+                          omega=2 * np.pi * phys.random_servo_hz, feedforward=settings.gravity_feedforward)
+        checks.extend(_run_rows("mujoco", "random", res, setup, phys))
     pen = mj.load(path, spec_edit=_drop_excludes)
     deepest, where = 0.0, ""
     for s in STATES:
         dpt, pair = mj.penetration(model, pen.model if pen.model is not None else model, setup.q[s], _adjacent(setup))
         if dpt >= deepest:
             deepest, where = dpt, f"{pair} at {s}" if pair else ""
-    checks.append(bound("physics", "mujoco/penetration", deepest / max(setup.diagonal, 1e-12), settings.penetration_tol,
+    checks.append(bound("physics", "mujoco/penetration", deepest / max(setup.diagonal, 1e-12), phys.penetration_tol,
                         unit="rel", detail=where or "no contact between non-adjacent links"))
 
 
@@ -91,26 +95,25 @@ def _drop_excludes(spec) -> None:
         spec.delete(e)
 
 
-def _adjacent(setup) -> set[frozenset]:
+def _adjacent(setup: Setup) -> set[frozenset]:
     """Parent-child link pairs ('' and the base count as the same root)."""
     root = setup.parts[0] if setup.parts else ""
     return {frozenset((j.parent or root, j.child)) for j in setup.joints}
 
 
-def _pybullet_runs(setup, loaded, settings, checks: list[Check]) -> None:
-    from sim_checks import pybullet as pb
-
+def _pybullet_runs(setup: Setup, loaded: Loaded, settings: CheckSettings, checks: list[Check]) -> None:
+    phys = settings.physics
     s = loaded.pb
     if s is None:
         checks.append(flag("physics", "pybullet", False, "URDF did not load in PyBullet: no PyBullet physics runs"))
         return
     q0 = setup.q[STATES[0]]
     names = [n for n in s.joints]
-    checks.extend(_run_rows("pybullet", "free", pb.simulate(s, q0, settings.sim_seconds), setup, settings))
-    sched = random_schedule(names, {j.name: j.limits for j in setup.joints}, settings.sim_seconds,
-                            settings.target_period_s, settings.seed)
-    res = pb.simulate(s, q0, settings.sim_seconds, targets=sched, force_scale=settings.pybullet_force_scale)
-    checks.extend(_run_rows("pybullet", "random", res, setup, settings))
+    checks.extend(_run_rows("pybullet", "free", pb.simulate(s, q0, phys.sim_seconds), setup, phys))
+    sched = random_schedule(names, {j.name: j.limits for j in setup.joints}, phys.sim_seconds,
+                            phys.target_period_s, settings.seed)
+    res = pb.simulate(s, q0, phys.sim_seconds, targets=sched, force_scale=settings.pybullet_force_scale)
+    checks.extend(_run_rows("pybullet", "random", res, setup, phys))
     deepest, where = 0.0, ""
     root = setup.parts[0] if setup.parts else "base"
     adj = {frozenset((j.parent or root, j.child)) for j in setup.joints}
@@ -118,11 +121,11 @@ def _pybullet_runs(setup, loaded, settings, checks: list[Check]) -> None:
         dpt, pair = pb.penetration(s, setup.q[st], skip=adj, base_name=root)
         if dpt >= deepest:
             deepest, where = dpt, f"{pair} at {st}" if pair else ""
-    checks.append(bound("physics", "pybullet/penetration", deepest / max(setup.diagonal, 1e-12), settings.penetration_tol,
+    checks.append(bound("physics", "pybullet/penetration", deepest / max(setup.diagonal, 1e-12), phys.penetration_tol,
                         unit="rel", detail=where or "no contact between non-adjacent links"))
 
 
-def run(setup, loaded, settings, checks: list[Check]) -> None:
+def run(setup: Setup, loaded: Loaded, settings: CheckSettings, checks: list[Check]) -> None:
     """Physics rows for both simulators."""
     _mujoco_runs(setup, loaded, settings, checks)
     _pybullet_runs(setup, loaded, settings, checks)

@@ -1,57 +1,30 @@
 """PyBullet side of the checks (DIRECT mode): load the URDF with its C-level output captured, pose links
 by joint values, drive joints with POSITION_CONTROL, physics sanity runs, self-penetration at rest.
 
-PyBullet prints loader warnings from C++ straight to file descriptors 1/2, so ``capture_fds`` redirects
-those descriptors to a temporary file for the duration of a call. URDF joint values are displacements
+PyBullet prints loader warnings from C++ straight to file descriptors 1/2, so ``sim_checks.stdio.capture_fds``
+redirects those descriptors to a temporary file for the duration of a call (and of the import, which prints
+a build banner). URDF joint values are displacements
 from the URDF's zero configuration. Default velocity motors are replaced by the URDF joint friction
 (a zero-target velocity motor whose force is the friction), as PyBullet's docs advise for free joints.
 """
 from __future__ import annotations
 
-import contextlib
 import logging
-import os
-import sys
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 
 from sim_checks.compare import Run, pose
+from sim_checks.stdio import capture_fds
+
+with capture_fds():  # the import prints a build banner from C
+    import pybullet as p
 
 GRAVITY = 9.81
 """Gravity magnitude, scene units / s^2 (scene units are metres for metric captures)."""
 UNRATED_FORCE = 1e4
 """Servo force for a joint whose URDF gives no effort limit (N or N·m)."""
 log = logging.getLogger(__name__)
-
-
-class _Captured:
-    text = ""
-
-
-@contextlib.contextmanager
-def capture_fds():
-    """Redirect the process's stdout/stderr file descriptors (C and Python) into a temp file; the text is
-    in the yielded object's ``.text`` after the block."""
-    res = _Captured()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = os.dup(1), os.dup(2)
-    with tempfile.TemporaryFile(mode="w+b") as f:
-        os.dup2(f.fileno(), 1)
-        os.dup2(f.fileno(), 2)
-        try:
-            yield res
-        finally:
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os.dup2(saved[0], 1)
-            os.dup2(saved[1], 2)
-            os.close(saved[0])
-            os.close(saved[1])
-            f.seek(0)
-            res.text = f.read().decode(errors="replace")
 
 
 @dataclass
@@ -68,8 +41,6 @@ class Session:
     """Loader errors and whatever PyBullet printed while loading."""
 
     def close(self) -> None:
-        import pybullet as p
-
         with capture_fds():
             p.disconnect(physicsClientId=self.client)
 
@@ -79,8 +50,6 @@ def connect_and_load(urdf: str, timestep: float = 1.0 / 240.0) -> Session:
     msgs = []
     body = -1
     with capture_fds() as out:
-        import pybullet as p  # the first import prints a build banner from C
-
         cid = p.connect(p.DIRECT)
         p.setGravity(0, 0, -GRAVITY, physicsClientId=cid)
         p.setTimeStep(timestep, physicsClientId=cid)
@@ -103,24 +72,18 @@ def connect_and_load(urdf: str, timestep: float = 1.0 / 240.0) -> Session:
 
 def free_joints(s: Session) -> None:
     """Replace PyBullet's default velocity motors by the URDF's joint friction."""
-    import pybullet as p
-
     for i, _, _, _, fric, _ in s.joints.values():
         p.setJointMotorControl2(s.body, i, p.VELOCITY_CONTROL, targetVelocity=0, force=fric, physicsClientId=s.client)
 
 
 def set_q(s: Session, q: dict[str, float]) -> None:
     """Reset the named joints to ``q`` (others to 0), zero velocity."""
-    import pybullet as p
-
     for name, (i, *_rest) in s.joints.items():
         p.resetJointState(s.body, i, q.get(name, 0.0), 0.0, physicsClientId=s.client)
 
 
 def link_poses(s: Session) -> dict[str, np.ndarray]:
     """Link name -> [4, 4] world pose of the URDF link frame (not the inertial frame)."""
-    import pybullet as p
-
     out = {}
     for i in range(p.getNumJoints(s.body, physicsClientId=s.client)):
         name = p.getJointInfo(s.body, i, physicsClientId=s.client)[12].decode()
@@ -138,8 +101,6 @@ def posed(s: Session, q: dict[str, float]) -> dict[str, np.ndarray]:
 def motor_forces(s: Session, scale: float = 1.0) -> dict[str, float]:
     """POSITION_CONTROL force per joint: ``scale`` × the URDF effort limit (a joint without an effort
     limit gets UNRATED_FORCE, logged)."""
-    import pybullet as p
-
     out = {}
     for name, (i, *_r) in s.joints.items():
         effort = float(p.getJointInfo(s.body, i, physicsClientId=s.client)[10])
@@ -152,8 +113,6 @@ def motor_forces(s: Session, scale: float = 1.0) -> dict[str, float]:
 
 def track(s: Session, targets: dict[str, float], forces: dict[str, float]) -> None:
     """POSITION_CONTROL towards ``targets`` with the given forces, capped at the URDF velocity limits."""
-    import pybullet as p
-
     for name, (i, *_r) in s.joints.items():
         vmax = float(p.getJointInfo(s.body, i, physicsClientId=s.client)[11])
         kw = {"maxVelocity": vmax} if vmax > 0 else {}
@@ -165,8 +124,6 @@ def drive(s: Session, q_from: dict[str, float], q_to: dict[str, float], *, ramp_
           force_scale: float = 1.0) -> dict[str, np.ndarray]:
     """Reset to ``q_from``, ramp POSITION_CONTROL targets to ``q_to`` over ``ramp_s``, hold ``settle_s``
     (gravity on); final link poses."""
-    import pybullet as p
-
     dt = p.getPhysicsEngineParameters(physicsClientId=s.client)["fixedTimeStep"]
     set_q(s, q_from)
     forces = motor_forces(s, force_scale)
@@ -180,8 +137,6 @@ def drive(s: Session, q_from: dict[str, float], q_to: dict[str, float], *, ramp_
 
 def simulate(s: Session, q_start: dict[str, float], seconds: float, targets=None, force_scale: float = 1.0) -> Run:
     """``seconds`` from ``q_start``: joints free (URDF friction only) or tracking ``targets(t) -> dict``."""
-    import pybullet as p
-
     dt = p.getPhysicsEngineParameters(physicsClientId=s.client)["fixedTimeStep"]
     set_q(s, q_start)
     free_joints(s)
@@ -207,8 +162,6 @@ def simulate(s: Session, q_start: dict[str, float], seconds: float, targets=None
 def penetration(s: Session, q: dict[str, float], skip: set | None = None, base_name: str = "base") -> tuple[float, str]:
     """Deepest penetration between two different links of the asset at ``q`` (scene units, 'a/b'), except
     link-name pairs in ``skip`` (frozensets); the base link is called ``base_name``."""
-    import pybullet as p
-
     set_q(s, q)
     n = p.getNumJoints(s.body, physicsClientId=s.client)
     names = {-1: base_name} | {i: p.getJointInfo(s.body, i, physicsClientId=s.client)[12].decode() for i in range(n)}

@@ -10,7 +10,7 @@ with y up (OpenGL axes), so its world orientation is ``c2w_cv @ diag(1, -1, -1)`
 2·atan(H / 2fy); MuJoCo's depth readout (mujoco.Renderer, reverse-Z buffer linearised with the
 projection's near/far) is eye-space z, i.e. already z-depth, not ray length.
 
-Runs headless: ``MUJOCO_GL`` defaults to ``egl`` when this module is imported before mujoco.
+Runs headless: ``MUJOCO_GL`` defaults to ``egl`` (set by the ``sim_checks`` package before mujoco loads).
 """
 from __future__ import annotations
 
@@ -20,12 +20,12 @@ import os
 from dataclasses import dataclass, field
 from typing import Sequence
 
+import mujoco
 import numpy as np
 
 from gear.io.types import Camera
 
 log = logging.getLogger(__name__)
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless by default; takes effect if mujoco is not imported yet
 _CAM = "_gear_render_cam"
 _LIGHTS = ("_gear_key_light", "_gear_fill_light")
 _LIGHT_DIRS = ((-0.4, 0.6, -1.0), (0.6, 0.3, -0.4))
@@ -86,8 +86,6 @@ def check_camera(cam: Camera) -> list[str]:
 
 def mujoco_camera_pose(cam: Camera) -> tuple[np.ndarray, np.ndarray, float]:
     """OpenCV camera -> (pos [3], quat [4] (w, x, y, z), fovy degrees) of a MuJoCo camera."""
-    import mujoco
-
     R_gl = np.asarray(cam.c2w, np.float64)[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # [3, 3] OpenGL axes
     quat = np.zeros(4)
     mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R_gl).reshape(-1))
@@ -99,8 +97,6 @@ def load_render_model(mjcf_path: str, settings: RenderSettings, width: int, heig
     """Compile the asset with one extra world camera, world-fixed lights, a flat background and an
     offscreen buffer of at least ``width`` x ``height``. Returns (model, the asset's material
     specular values [nmat], which ``apply_lighting`` restores when ``specular`` is None)."""
-    import mujoco
-
     if not os.path.isfile(mjcf_path):
         raise FileNotFoundError(f"no MJCF file at {mjcf_path!r}")
     spec = mujoco.MjSpec.from_file(mjcf_path)
@@ -137,8 +133,6 @@ def apply_lighting(model, settings: RenderSettings, model_specular: np.ndarray) 
 
 def set_joint_values(model, data, qpos: dict[str, float] | str) -> None:
     """Put the asset at a keyframe (by name) or at joint name -> value (others stay at qpos0)."""
-    import mujoco
-
     if isinstance(qpos, str):
         kid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, qpos)
         if kid < 0:
@@ -187,7 +181,7 @@ def render_asset(mjcf_path: str, cameras: Sequence[Camera], qpos: dict[str, floa
     from every camera; see ``RenderResult``. ``part_names`` gives the part order of ``part_ids``
     (bodies are matched by name); None = bodies in model order. Cameras are in the asset's world
     frame, or in the capture frame when ``world_from_capture`` ([4, 4], e.g. ``twin.export``'s
-    ``report['world_from_capture']`` of a recentred asset) is given."""
+    ``ExportReport.world_from_capture`` of a recentred asset) is given."""
     return render_jobs(mjcf_path, [RenderJob(cameras, qpos, settings)], part_names, world_from_capture)[0]
 
 
@@ -195,8 +189,6 @@ def render_jobs(mjcf_path: str, jobs: Sequence[RenderJob], part_names: Sequence[
                 world_from_capture: np.ndarray | None = None) -> list[list[RenderResult]]:
     """Render several jobs with one compiled model and one GL context per resolution (creating a
     context costs about a second with software GL, so batch what you can)."""
-    import mujoco
-
     if world_from_capture is not None:
         W = np.asarray(world_from_capture, np.float64)
         jobs = [RenderJob(tuple(_moved(c, W) for c in j.cameras), j.qpos, j.settings) for j in jobs]
@@ -248,8 +240,6 @@ def _set_clip_planes(model, cameras: Sequence[Camera]) -> None:
 
 
 def _render_one(model, data, renderer, cam_id: int, cam: Camera, geom_part: np.ndarray) -> RenderResult:
-    import mujoco
-
     pos, quat, fovy = mujoco_camera_pose(cam)
     model.cam_pos[cam_id], model.cam_quat[cam_id], model.cam_fovy[cam_id] = pos, quat, fovy
     mujoco.mj_camlight(model, data)

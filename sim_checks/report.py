@@ -12,6 +12,8 @@ import math
 import os
 from dataclasses import asdict, dataclass, field
 
+from rich.table import Table
+
 GROUPS = ("load", "kinematics", "agreement", "observed", "physics")
 """Display order of the check groups."""
 
@@ -72,7 +74,7 @@ class CheckReport:
     out_dir: str = ""
     """Folder report.json and the images were written to ('' when not saved)."""
     settings: dict = field(default_factory=dict)
-    """The effective CheckSettings."""
+    """The effective CheckSettings (nested dict, one sub-dict per stage group)."""
     timings: dict = field(default_factory=dict)
     """Stage -> seconds."""
     per_view: dict = field(default_factory=dict)
@@ -148,10 +150,8 @@ def _fmt_value(c: Check) -> str:
     return f"{_fmt_num(c.value)} {c.op} {_fmt_num(c.threshold)} {c.unit}".strip()
 
 
-def rich_table(report: CheckReport, *, failures_only: bool = False, max_rows: int = 400):
+def rich_table(report: CheckReport, *, failures_only: bool = False, max_rows: int = 400) -> Table:
     """A ``rich.table.Table`` of the checks (pass/fail, value, threshold, detail)."""
-    from rich.table import Table
-
     t = Table(title=f"gear-twin check: {'PASS' if report.passed else 'FAIL'}  ({report.asset})",
               show_lines=False)
     for col in ("group", "check", "result", "value", "bound", "detail"):

@@ -146,7 +146,7 @@ def test_axis_overlay_projects_the_joint(built):
 
 def test_settings_toml_repeats_the_run(built):
     """settings.toml is a preset holding every effective field: loading it gives the same settings."""
-    from gear_twin.cli.build import resolve_settings
+    from gear_twin.build import resolve_settings
 
     _, out, _ = built
     saved = json.load(open(os.path.join(out, "settings.json")))
@@ -159,7 +159,7 @@ def test_export_is_deterministic(built, tmp_path):
     """Cheap determinism check: re-exporting the built result gives byte-identical URDF / MJCF."""
     from twin.export import export
     from twin.from_result import result_to_object
-    from gear_twin.cli.build import resolve_settings
+    from gear_twin.build import resolve_settings
     from gear.io.result import load_result
 
     _, out, _ = built
@@ -208,14 +208,14 @@ def _replay(result_dir: str):
 def test_failed_check_writes_asset_marked_failed(built, tmp_path, monkeypatch):
     """A check that fails (an impossible IoU bound) -> exit 1, the asset is still written, marked FAILED;
     --overwrite replaces the previous folder only once the new one is complete."""
-    import gear.reconstruct
+    import gear_twin.build
 
     scene, out, _ = built
-    monkeypatch.setattr(gear.reconstruct, "reconstruct", _replay(os.path.join(out, "result")))
+    monkeypatch.setattr(gear_twin.build, "reconstruct", _replay(os.path.join(out, "result")))
     out3 = tmp_path / "out3"
     out3.mkdir()
     (out3 / "old.txt").write_text("previous build")
-    res = invoke(build_args(scene, str(out3), "--set", "check.iou_min=1.01", "--overwrite"))
+    res = invoke(build_args(scene, str(out3), "--set", "check.observed.iou_min=1.01", "--overwrite"))
     assert res.exit_code == 1, res.output
     assert "FAILED" in res.output and "iou" in res.output.lower()
     assert (out3 / "FAILED").is_file() and (out3 / "asset.urdf").is_file() and not (out3 / "old.txt").exists()
@@ -230,7 +230,7 @@ def test_view_serves_the_built_asset(built):
     pytest.importorskip("viser")
     import socket
 
-    from gear_twin.cli.view import _state_values, serve
+    from gear_twin.viewer import _state_values, serve
 
     _, out, _ = built
     with socket.socket() as s:

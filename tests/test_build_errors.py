@@ -33,12 +33,12 @@ def existing_out(tmp_path):
 @pytest.fixture
 def no_heavy_work(monkeypatch):
     """Reconstruction must not start for input errors: calling it fails the test."""
-    import gear.reconstruct
+    import gear_twin.build
 
     def boom(*a, **k):
         raise AssertionError("reconstruction started before the input was validated")
 
-    monkeypatch.setattr(gear.reconstruct, "reconstruct", boom)
+    monkeypatch.setattr(gear_twin.build, "reconstruct", boom)
 
 
 def run(args):
@@ -158,7 +158,7 @@ def test_bad_flags(scene, existing_out, flags, needle, no_heavy_work):
 def test_interrupt_leaves_nothing(scene, tmp_path, monkeypatch):
     """Ctrl-C midway (inside reconstruction, after it wrote files): no output folder, no partial
     leftovers; an existing folder (with --overwrite) is untouched."""
-    import gear.reconstruct
+    import gear_twin.build
 
     seen = {}
 
@@ -169,7 +169,7 @@ def test_interrupt_leaves_nothing(scene, tmp_path, monkeypatch):
         seen["out_dir"] = out_dir
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(gear.reconstruct, "reconstruct", interrupted)
+    monkeypatch.setattr(gear_twin.build, "reconstruct", interrupted)
     fresh = tmp_path / "fresh"
     res = run([scene, "-o", fresh / "asset.urdf"])
     assert res.exit_code == 130, res.output
@@ -218,7 +218,7 @@ def test_device_cuda(scene, existing_out, monkeypatch, no_heavy_work):
     and the others are recorded as running on the CPU."""
     import torch
 
-    from gear_twin.cli.build import resolve_settings
+    from gear_twin.build import resolve_settings
 
     if not torch.cuda.is_available():
         assert_input_error(build_bad(scene, existing_out, "--device", "cuda"), "no CUDA device")

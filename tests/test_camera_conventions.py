@@ -47,7 +47,8 @@ def test_depth_is_z_depth_not_ray_length(tmp_path):
     from sim_checks.render import render_asset
     from benchgen.synth import look_at
     from gear.io.types import Camera
-    from twin.export import ExportSettings, export
+    from twin.export import export
+    from twin.settings import ExportSettings
 
     obj = procedural.make("washer", seed=0)  # closed front panel: a flat wall facing -y
     asset = export(obj, str(tmp_path / "asset"), ExportSettings(collision="none"))
@@ -86,7 +87,8 @@ def test_refuses_cameras_mujoco_cannot_reproduce():
 def test_recentred_asset_renders_the_same_from_capture_cameras(tmp_path):
     from sim_checks.render import render_asset
     from benchgen.synth import bounding_sphere, sphere_cameras
-    from twin.export import ExportSettings, export
+    from twin.export import export
+    from twin.settings import ExportSettings
 
     obj = procedural.make("drawer", seed=3)
     obj = type(obj)(obj.name, tuple(type(p)(p.name, p.mesh.copy().apply_translation([0.4, -0.2, 0.3])) for p in obj.parts),
@@ -96,7 +98,7 @@ def test_recentred_asset_renders_the_same_from_capture_cameras(tmp_path):
     cams = sphere_cameras(2, c, 3 * r, 48, 45.0, (10.0, 40.0), np.random.default_rng(0))
     plain = export(obj, str(tmp_path / "a"), ExportSettings(collision="none"))
     moved = export(obj, str(tmp_path / "b"), ExportSettings(collision="none", recenter=True))
-    W = np.asarray(moved.report["world_from_capture"])
+    W = moved.report.world_from_capture
     assert np.linalg.norm(W[:3, 3]) > 0.1
     a = render_asset(plain.mjcf, cams, "end")
     b = render_asset(moved.mjcf, cams, "end", world_from_capture=W)

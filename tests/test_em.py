@@ -10,8 +10,9 @@ from gear.em.dualquat import dq_from_matrix, dq_to_matrix
 from gear.maths import joint_from_transform
 from gear.em.mstep import classify_parts, project_motions
 from gear.em.prepare import prepare_em
-from gear.em.schedule import EMInputs, _Appearance, _phases, run_em
-from gear.em.settings import EMSettings
+from gear.em.schedule import _Appearance, _phases, run_em
+from gear.em.settings import AppearanceSettings, EMSettings
+from gear.em.state import EMInputs
 
 
 def _rot_err_deg(T, T_gt):
@@ -44,13 +45,13 @@ def test_em_recovers_door_motion_and_repairs_labels(toy):
     inp = EMInputs(g0, torch.from_numpy(lab0).long(), np.stack([np.eye(4), T0]), prep.train_at, prep.test,
                    prep.cloud_other, 1.0, prep.cloud_canonical)
     out = run_em(inp, s)
-    T = dq_to_matrix(out.dqs[1].double()).numpy()
+    T = dq_to_matrix(out.state.dqs[1].double()).numpy()
     assert _rot_err_deg(T0, T_gt) > 4.9
     assert _rot_err_deg(T, T_gt) < 0.5
-    assert out.joint_types[1] == "revolute"
+    assert out.state.types[1] == "revolute"
     j = joint_from_transform(T, g0.means.numpy()[labels == 1].mean(0))
     assert abs(abs(j.axis[2]) - 1) < 1e-3 and abs(np.degrees(j.amount) - 60.0) < 0.5
-    acc0, acc = (lab0 == labels).mean(), (out.labels.numpy() == labels).mean()
+    acc0, acc = (lab0 == labels).mean(), (out.state.labels.numpy() == labels).mean()
     assert acc > acc0 + 0.02, (acc0, acc)
     sel = out.selection
     assert sel["criterion"].startswith("held-out") and len(sel["checkpoints"]) >= 2
@@ -84,7 +85,8 @@ def test_opacity_reset_skips_small_parts():
     from gear.render import random_surfels
 
     g = random_surfels(3000, [0, 0, 0], 1.0)
-    app = _Appearance(g, EMSettings(train_surfels=True, opacity_reset_every=100, opacity_reset_min_surfels=2000))
+    app = _Appearance(g, EMSettings(appearance=AppearanceSettings(train=True, opacity_reset_every=100,
+                                                                  opacity_reset_min_surfels=2000)))
     labels = torch.zeros(3000, dtype=torch.long)
     labels[:500] = 1  # a small part (500 < 2000 surfels)
     before = torch.sigmoid(app.opacity_logit.detach()).clone()

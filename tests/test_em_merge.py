@@ -4,6 +4,7 @@ import torch
 
 from gear.em.dualquat import dq_from_matrix
 from gear.em.merge import duplicate_pairs, merge_duplicates, motion_gap
+from gear.em.state import EMState
 
 
 def _rot_z(deg: float, pivot=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -47,10 +48,10 @@ def test_same_motion_adjacent_parts_merge_at_any_scale():
         diag = float(np.linalg.norm(means.max(0) - means.min(0)))
         pairs = duplicate_pairs(means, labels, T, diag, 0.01, 0.2 * scale)
         assert [(p["a"], p["b"]) for p in pairs] == [(1, 2)]  # 3 moves alike but is far away
-        logits, dqs2, types, angles, merges = merge_duplicates(means, _logits(labels, 4), dqs, (None,) * 4, [],
-                                                               diag, 0.01, 0.2 * scale)
-        assert len(merges) == 1 and dqs2.shape == (3, 8) and logits.shape == (len(means), 3)
-        new = logits.argmax(1).numpy()
+        out, merges = merge_duplicates(means, EMState(_logits(labels, 4), dqs, (None,) * 4, []), diag, 0.01,
+                                       0.2 * scale)
+        assert len(merges) == 1 and out.dqs.shape == (3, 8) and out.logits.shape == (len(means), 3)
+        new = out.labels.numpy()
         assert set(new[labels == 1]) == set(new[labels == 2]) and len(set(new[labels == 3])) == 1
         assert new[labels == 3][0] != new[labels == 1][0] and (new[labels == 0] == 0).all()
 
@@ -59,9 +60,9 @@ def test_different_motions_stay_apart():
     means, labels = _scene(1.0)
     T = np.stack([np.eye(4), _rot_z(40.0), _rot_z(50.0), _rot_z(40.0)])
     dqs = dq_from_matrix(torch.from_numpy(T)).float()
-    logits, dqs2, types, angles, merges = merge_duplicates(means, _logits(labels, 4), dqs, (None, "r", "r", "r"),
-                                                           [0.0, 40.0, 50.0, 40.0], 5.0, 0.01, 0.2)
-    assert merges == [] and dqs2.shape == (4, 8) and types == (None, "r", "r", "r")
+    state = EMState(_logits(labels, 4), dqs, (None, "r", "r", "r"), [0.0, 40.0, 50.0, 40.0])
+    out, merges = merge_duplicates(means, state, 5.0, 0.01, 0.2)
+    assert merges == [] and out.dqs.shape == (4, 8) and out.types == (None, "r", "r", "r")
 
 
 def test_depth_evidence_merges_a_spun_piece_but_never_a_far_one():
@@ -79,6 +80,5 @@ def test_depth_evidence_merges_a_spun_piece_but_never_a_far_one():
     assert [(p["a"], p["b"], p["by"]) for p in pairs] == [(1, 2, "depth")]
     assert all(3 not in q for q in asked)
     dqs = dq_from_matrix(torch.from_numpy(T)).float()
-    _, dqs2, _, _, merges = merge_duplicates(means, _logits(labels, 4), dqs, (None,) * 4, [], 5.0, 0.01, 0.2,
-                                             explains)
-    assert [(m["kept"], m["removed"], m["by"]) for m in merges] == [(1, 2, "depth")] and dqs2.shape == (3, 8)
+    out, merges = merge_duplicates(means, EMState(_logits(labels, 4), dqs, (None,) * 4, []), 5.0, 0.01, 0.2, explains)
+    assert [(m["kept"], m["removed"], m["by"]) for m in merges] == [(1, 2, "depth")] and out.dqs.shape == (3, 8)

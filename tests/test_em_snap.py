@@ -1,18 +1,16 @@
 """gear.em.snap: a joint axis near the static frame is aligned with it when the depth agrees, an
 oblique joint keeps its own axis, and the frame is read off the static body's planes."""
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
 from gear.em.icp import DepthCloud
+from gear.em.settings import AxisSnapSettings, EMSettings, ICPSettings
 from gear.em.snap import fit_on_axis, nearest_direction, snap_joints, static_frame
 from gear.maths import JointFit, joint_from_transform, rotation_about_line
 
-SETTINGS = SimpleNamespace(axis_snap_deg=15.0, axis_snap_rmse_tol=0.25, axis_snap_min_common=0.5,
-                           axis_snap_loss_tol=0.05, icp_radii=(0.02, 0.01, 0.005), icp_iters=15,
-                           prismatic_threshold_deg=10.0)
+SETTINGS = EMSettings(axis_snap=AxisSnapSettings(angle_deg=15.0, rmse_tol=0.25, min_common=0.5, loss_tol=0.05),
+                      icp=ICPSettings(radii=(0.02, 0.01, 0.005), iters=15), prismatic_threshold_deg=10.0)
 
 
 def _box(lo, hi, step, rng):

@@ -10,9 +10,15 @@ import numpy as np
 import pytest
 
 from gear.init import InitSettings, coarse_init
-from gear.maths import joint_from_transform, rotation_about_line, rotation_angle
-from gear.init import planes, registration, voxels
+from gear.init import colour, planes, registration, voxels
 from gear.init.clusters import components
+from gear.init.scoring import Hypothesis, colour_match
+from gear.init.selection import select_parts
+from gear.init.settings import GridSettings, SearchSettings, SplitSettings
+from gear.io import load_gt, load_scene
+from gear.io.types import Camera, Views
+from gear.maths import joint_from_transform, rotation_about_line, rotation_angle
+from gear.metrics import JointMotion, match_joints
 
 
 def _plate(n=40, size=(0.5, 0.02, 0.8), rng=None):
@@ -81,9 +87,8 @@ def test_fft_search_finds_rotation_and_translation():
 def _synth_points(name, tmp_path, res=96, views=24):
     """Synthesize ``name`` at low resolution (``res=None``: the synth defaults, full resolution);
     return (scene, [DepthPoints per state], gt)."""
-    from gear.io import load_gt, load_scene
-    from gear.recon.init_from_depth import fused_depth
-    from benchgen.synth import SynthSettings, synthesize
+    from benchgen.synth import SynthSettings, synthesize  # slow: the renderer, only end-to-end tests need it
+    from gear.recon.init_from_depth import fused_depth  # slow: imports torch
 
     out = str(tmp_path / name)
     # res=None: exactly the synth defaults (test views included: they change the train camera draw)
@@ -95,8 +100,6 @@ def _synth_points(name, tmp_path, res=96, views=24):
 
 
 def _check(name, tmp_path, settings=InitSettings(), res=96):
-    from gear.metrics import JointMotion, match_joints
-
     scene, pts, gt = _synth_points(name, tmp_path, res=res)
     ci = coarse_init(pts[0].points, pts[1].points, None, settings, views0=scene.states[0].train,
                      views1=scene.states[1].train, normals0=pts[0].normals, normals1=pts[1].normals,
@@ -117,8 +120,9 @@ def _check(name, tmp_path, settings=InitSettings(), res=96):
 
 # a lighter search for the default suite (coarser rotation steps, fewer hypotheses); the slow tests
 # run the defaults
-QUICK = InitSettings(voxel_frac=0.015, rotation_step_deg=15.0, candidates_per_cluster=3, translation_peaks=2,
-                     split_rounds=1)
+QUICK = InitSettings(grid=GridSettings(voxel_frac=0.015),
+                     search=SearchSettings(rotation_step_deg=15.0, candidates_per_cluster=3, translation_peaks=2),
+                     split=SplitSettings(rounds=1))
 
 
 def test_coarse_init_cabinet_door(tmp_path):
@@ -153,9 +157,6 @@ def test_coarse_init_every_object(name, tmp_path):
 @pytest.mark.slow
 def test_coarse_init_scale_free(tmp_path):
     """The same object at 3x the size gives the same decisions (thresholds are relative)."""
-    from gear.io import load_scene
-    from gear.io.types import Camera, Views
-
     scene, pts, _ = _synth_points("drawer", tmp_path)
     k = 3.0
     views = []
@@ -170,45 +171,39 @@ def test_coarse_init_scale_free(tmp_path):
     assert a.num_parts == b.num_parts == 1 and a.joint_types == b.joint_types
     assert abs(b.amounts[0] - k * a.amounts[0]) < 0.05 * k * a.amounts[0]
     assert abs(b.voxel_size - k * a.voxel_size) < 1e-9 * k
-    del load_scene
 
 
 def test_colour_match_is_shading_invariant():
-    from gear.init.scoring import colour_match
-
-    s = InitSettings()
+    s = InitSettings().support
     base = np.array([[0.8, 0.3, 0.2]] * 3)
     other = np.stack([0.45 * base[0], [0.8, 0.6, 0.2], [0.2, 0.3, 0.8]])  # shaded same / other hues
     assert colour_match(base, other, s).tolist() == [True, False, False]
 
 
 def test_colour_gated_weights_keep_only_matching_support():
-    from gear.init import colour, hypotheses as hyp
-
     grid = voxels.VoxelGrid(np.zeros(3), 1.0, (8, 8, 8))
     keys = np.array([[1, 1, 1], [6, 6, 6]])
     sup = colour.ColourSupport(keys, np.array([1.0, 1.0]), colour.unit(np.array([[1.0, 0.1, 0.1], [0.1, 0.1, 1.0]])),
                                0.0, np.zeros((4, 4, 4)))
-    w = colour.gated_weights(sup, np.array([[0.5, 0.05, 0.05]] * 5), grid.shape, hyp.coarse_grid(grid, 2), 2, 6.0, 0.0)
+    w = colour.gated_weights(sup, np.array([[0.5, 0.05, 0.05]] * 5), grid.shape, voxels.coarse_grid(grid, 2), 2, 6.0, 0.0)
     assert w[0, 0, 0] > 0 and w[3, 3, 3] == 0  # the red voxel keeps its weight, the blue one loses it
 
 
 def test_selection_needs_new_coverage():
     """A motion that only hides a cluster (no other-state dynamic voxel covered) is no part."""
-    from gear.init.scoring import Evaluation, select_parts
-
     s = InitSettings()
+    c = s.costs
     n = 200
-    ident = [np.full(n, s.cost_violating)]
+    ident = [np.full(n, c.violating)]
     centers = [np.random.default_rng(0).random((n, 3))]
     grid = voxels.VoxelGrid(np.zeros(3), 0.05, (20, 20, 20))
-    hide = Evaluation(0, np.eye(4), np.full(n, s.cost_neutral), np.full(n, -1), "hide")
-    parts, _, dec, _ = select_parts([hide], ident, centers, grid, s)
-    assert parts == [] and dec[-1]["best_rejected"][0]["rejected_for"] == ["coverage"]
+    hide = Hypothesis(0, np.eye(4), np.full(n, c.neutral), np.full(n, -1), "hide")
+    sel = select_parts([hide], ident, centers, grid, s)
+    assert sel.parts == () and sel.decisions[-1]["best_rejected"][0]["rejected_for"] == ["coverage"]
     cov = np.where(np.arange(n) < 20, np.arange(n), -1)  # lands 20 voxels on other-state dynamic surface
-    seen = Evaluation(0, np.eye(4), np.where(cov >= 0, s.cost_supported, s.cost_neutral), cov, "seen")
-    parts, labels, _, _ = select_parts([hide, seen], ident, centers, grid, s)
-    assert len(parts) == 1 and parts[0]["source"] == "seen" and labels[0].all()
+    seen = Hypothesis(0, np.eye(4), np.where(cov >= 0, c.supported, c.neutral), cov, "seen")
+    sel = select_parts([hide, seen], ident, centers, grid, s)
+    assert len(sel.parts) == 1 and sel.parts[0].source == "seen" and sel.labels[0].all()
 
 
 @pytest.mark.parametrize("scale", [0.3, 3.0])
@@ -217,9 +212,8 @@ def test_split_landing_where_its_part_already_lands_is_rejected(scale):
     hidden; a slide would land the inner face on that same top. The slide is the same body seen twice
     (rejected as 'colocated'). Had the half turn contradicted those voxels, the slide would be a real
     split (a second drawer) and is kept."""
-    from gear.init.scoring import Evaluation, select_parts
-
     s = InitSettings()
+    c = s.costs
     g = 0.01 * scale
     xy = np.stack(np.meshgrid(np.arange(-20, 20), np.arange(0, 30)), -1).reshape(-1, 2) * g  # lid cells
     outer = np.c_[xy, np.full(len(xy), -2 * g)]  # open lid, outer face down
@@ -230,17 +224,17 @@ def test_split_landing_where_its_part_already_lands_is_rejected(scale):
     flip = np.diag([1.0, -1.0, -1.0, 1.0])  # half turn about the x axis through the origin
     slide = np.eye(4)
     slide[:3, 3] = [0.0, -29 * g, 2 * g]  # inner face (y 0..29g, z 0) -> closed top (y -29g..0, z 2g)
-    ident = [np.full(2 * n, s.cost_violating)]
+    ident = [np.full(2 * n, c.violating)]
     cov = np.arange(2 * n)
-    sup, neu = s.cost_supported - 1.0, s.cost_neutral
-    turn = Evaluation(0, flip, np.r_[np.full(n, sup), np.full(n, neu)], np.where(cov < n, cov, -1), "turn")
-    slid = Evaluation(0, slide, np.r_[np.full(n, neu), np.full(n, sup)], np.where(cov >= n, cov, -1), "slide")
-    parts, labels, dec, _ = select_parts([turn, slid], ident, centers, grid, s)
-    assert [p["source"] for p in parts] == ["turn"]
-    assert "colocated" in dec[-1]["best_rejected"][0]["rejected_for"]
+    sup, neu = c.supported - 1.0, c.neutral
+    turn = Hypothesis(0, flip, np.r_[np.full(n, sup), np.full(n, neu)], np.where(cov < n, cov, -1), "turn")
+    slid = Hypothesis(0, slide, np.r_[np.full(n, neu), np.full(n, sup)], np.where(cov >= n, cov, -1), "slide")
+    sel = select_parts([turn, slid], ident, centers, grid, s)
+    assert [p.source for p in sel.parts] == ["turn"]
+    assert "colocated" in sel.decisions[-1]["best_rejected"][0]["rejected_for"]
     # two drawers instead: each motion contradicts the other's voxels, and the slide is a second part
-    viol = s.cost_violating
-    turn_bad = Evaluation(0, flip, np.r_[np.full(n, sup), np.full(n, viol)], np.where(cov < n, cov, -1), "turn")
-    slid_bad = Evaluation(0, slide, np.r_[np.full(n, viol), np.full(n, sup)], np.where(cov >= n, cov, -1), "slide")
-    parts, _, _, _ = select_parts([turn_bad, slid_bad], ident, centers, grid, s)
-    assert sorted(p["source"] for p in parts) == ["slide", "turn"]
+    viol = c.violating
+    turn_bad = Hypothesis(0, flip, np.r_[np.full(n, sup), np.full(n, viol)], np.where(cov < n, cov, -1), "turn")
+    slid_bad = Hypothesis(0, slide, np.r_[np.full(n, viol), np.full(n, sup)], np.where(cov >= n, cov, -1), "slide")
+    sel = select_parts([turn_bad, slid_bad], ident, centers, grid, s)
+    assert sorted(p.source for p in sel.parts) == ["slide", "turn"]

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from gear.recon import LossSettings, ReconSettings, fit_state_report, render_loss, render_loss_terms, ssim
+from gear.recon import (DensifySettings, LossSettings, ReconSettings, SurfelInitSettings, fit_state_report,
+                        render_loss, render_loss_terms, ssim)
 from gear.recon.init_from_depth import depth_points, surfels_from_depth
 
 
@@ -89,8 +90,8 @@ def test_surfels_from_depth_lie_on_the_mesh(tiny_scene):
 
 def test_fit_state_improves_and_reports(tiny_scene):
     scene, obj = tiny_scene
-    s = ReconSettings(iterations=50, resolution_scale=1.0, max_surfels=4000, init_voxel_frac=0.01,
-                      densify_from=20, densify_every=20, progress=False)
+    s = ReconSettings(iterations=50, resolution_scale=1.0, max_surfels=4000, init=SurfelInitSettings(voxel_frac=0.01),
+                      densify=DensifySettings(every=20, start=20), progress=False)
     surf, rep = fit_state_report(scene, 0, s)
     assert rep.state == "start" and rep.num_surfels == len(surf) <= 4000
     _, rep0 = fit_state_report(scene, 0, replace(s, iterations=0))  # the depth initialisation alone
@@ -99,6 +100,27 @@ def test_fit_state_improves_and_reports(tiny_scene):
     assert rep.test_depth_rel is not None and rep.test_depth_rel < 0.02, rep
     again, _ = surfels_from_depth(scene.state(0).train, 0.01, 4000)  # the initialisation is deterministic
     assert torch.equal(again.means, surfels_from_depth(scene.state(0).train, 0.01, 4000)[0].means)
+
+
+def test_presets_fill_the_nested_recon_settings():
+    """[recon.init] / [recon.densify] sub-tables and dotted --set keys reach the groups; the rest keeps
+    its defaults (the loss weights are the render loss's own)."""
+    from gear_twin.config import apply_overrides, load_preset, merge, parse_set
+
+    def recon(preset, sets=()):
+        return apply_overrides(ReconSettings(), merge(load_preset(preset), parse_set(sets)).get("recon"))
+
+    fast, paper = recon("fast"), recon("paper")
+    assert (fast.iterations, fast.max_surfels, fast.init.voxel_frac, fast.densify.every, fast.densify.start) == \
+        (300, 20000, 0.006, 100, 100)
+    assert (paper.init.voxel_frac, paper.densify.start, paper.densify.until_frac) == (0.003, 500, 0.5)
+    assert fast.densify.until_frac == 0.6 and fast.lr.means == 2e-4 and fast.init.opacity == 0.9
+    w = ReconSettings().loss
+    assert (w.w_l1, w.w_dssim, w.w_depth, w.w_alpha) == (LossSettings().w_l1, LossSettings().w_dssim,
+                                                         LossSettings().w_depth, LossSettings().w_alpha)
+    assert w.loss_settings(3.0) == LossSettings().for_scale(3.0)
+    s = recon("fast", ["recon.densify.every=50", "recon.lr.colors=0.02"])
+    assert (s.densify.every, s.densify.start, s.lr.colors) == (50, 100, 0.02)
 
 
 @pytest.mark.slow

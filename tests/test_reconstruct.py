@@ -21,7 +21,7 @@ def test_cabinet_door_end_to_end(cabinet, tmp_path):
     from gear.io.gt import load_gt
     from gear.io.result import load_result, save_result
     from gear.reconstruct import reconstruct
-    from gear_twin.config import pipeline_settings
+    from gear_twin.build import pipeline_settings
 
     fast = {"recon": {"iterations": 40}, "em": {"iterations": 30, "alternate_every": 10, "classify_at": 10,
                                                 "resolution_scale": 1.0, "test_views": 2},
@@ -50,7 +50,7 @@ def test_drawer_end_to_end_completes_the_hidden_box(tmp_path_factory, tmp_path):
     from gear.io import load_scene
     from gear.io.gt import load_gt
     from gear.reconstruct import reconstruct
-    from gear_twin.config import pipeline_settings
+    from gear_twin.build import pipeline_settings
     from benchgen.synth import SynthSettings, synthesize
 
     data = str(tmp_path_factory.mktemp("rec") / "drawer")

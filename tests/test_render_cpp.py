@@ -30,7 +30,7 @@ def test_cpp_bins_equal_torch_bins():
     S = _scene(400, 0, torch.float64)
     cam = to_torch_camera(_cam(), torch.float64, "cpu")
     st = RasterSettings(near=0.03)
-    a, b = project(S, cam, st, binner="torch"), project(S, cam, st, binner="cpp")
+    a, b = project(S, cam, st), cpp_backend.project(S, cam, st)
     assert torch.equal(a.pix_bbox, b.pix_bbox)
     assert torch.equal(a.tile_offsets, b.tile_offsets)
     assert torch.equal(a.flat_ids, b.flat_ids)

@@ -12,10 +12,12 @@ import pytest
 from lxml import etree
 
 from sim_checks import CheckSettings, validate
+from sim_checks.settings import KinematicsSettings, ObservedSettings, PhysicsSettings
 
-TIGHT = CheckSettings(rot_tol_deg=0.01, trans_tol=1e-4, iou_min=0.98, depth_tol=0.005, images_per_state=2)
+TIGHT = CheckSettings(kinematics=KinematicsSettings(rot_tol_deg=0.01, trans_tol=1e-4),
+                      observed=ObservedSettings(iou_min=0.98, depth_tol=0.005, images_per_state=2))
 """The issue's bounds for GT-exported assets: 0.01 deg / 1e-4 of the diagonal, IoU 0.98, depth 0.5 %."""
-FAST = dataclasses.replace(TIGHT, sim_seconds=2.0)
+FAST = dataclasses.replace(TIGHT, physics=PhysicsSettings(sim_seconds=2.0))
 """For the broken-asset tests (the physics runs are not what they test)."""
 DEFAULT_OBJECTS = ("cabinet_door", "drawer")
 ALL_OBJECTS = ("cabinet_door", "drawer", "laptop", "fridge", "oven", "washer", "table_drawers", "storage_multi",
@@ -31,7 +33,8 @@ def synth_capture(name: str, root) -> str:
 
 
 def export_gt(obj, out: str, **kw) -> str:
-    from twin.export import ExportSettings, export
+    from twin.export import export
+    from twin.settings import ExportSettings
 
     export(obj, out, ExportSettings(collision="convex_hull", **kw))
     return out
@@ -299,7 +302,8 @@ def test_cli_check_exit_codes(cabinet, tmp_path):
 
     _, obs, asset, _ = cabinet
     runner = CliRunner()
-    sets = ["--set", "check.sim_seconds=1", "--set", "check.views=test", "--set", "check.iou_min=0.98"]
+    sets = ["--set", "check.physics.sim_seconds=1", "--set", "check.observed.views=test", "--set",
+            "check.observed.iou_min=0.98"]
     ok = runner.invoke(app, ["check", os.path.join(asset, "asset.urdf"), "--observed", obs, "-o", str(tmp_path / "ok"), *sets])
     assert ok.exit_code == 0, ok.output
     assert "PASS" in ok.output and os.path.isfile(tmp_path / "ok" / "report.json")

@@ -11,6 +11,7 @@ from PIL import Image
 from gear.io import load_scene
 from gear.io.gt import load_gt
 from benchgen import noise as N
+from benchgen.settings import NOISE_PRESETS, NoiseSettings, noise_preset
 from sim_checks.render import RenderSettings, render_asset
 from benchgen.synth import SynthSettings, synthesize
 from benchgen import procedural
@@ -102,7 +103,7 @@ def test_edge_dropout_and_mask_jitter():
     d[10:30, 10:30] = 1.0
     d[15:25, 15:25] = 0.8  # a step: an inner edge
     edges = N.depth_edges(d, 0.03)
-    out = N.drop_depth(d, N.NoiseSettings(edge_dropout=1.0), rng)
+    out = N.drop_depth(d, NoiseSettings(edge_dropout=1.0), rng)
     assert np.all(out[edges] == 0) and np.all(out[~edges] == d[~edges])
     assert edges[10, 20] and edges[15, 20] and edges[14, 20] and not edges[20, 20]
     a = (d > 0).astype(np.float32)
@@ -139,7 +140,7 @@ def test_realistic_noise_scene(tmp_path, multi):
     # the lighting change: the same camera renders darker in the 'end' lighting
     cam = clean.state(0).train.cameras[0]
     base = RenderSettings(specular=0.0)
-    lit = [render_asset(res.asset_mjcf, [cam], "start", settings=N.state_render_settings(base, k, N.noise_preset("realistic")))[0]
+    lit = [render_asset(res.asset_mjcf, [cam], "start", settings=N.state_render_settings(base, k, noise_preset("realistic")))[0]
            for k in (0, 1)]
     fg = lit[0].alpha > 0
     assert lit[1].rgb[fg].mean() < 0.95 * lit[0].rgb[fg].mean()
@@ -181,7 +182,7 @@ def test_cli(tmp_path):
     r = runner.invoke(app, fine)
     assert r.exit_code == 0, r.output
     info = json.load(open(os.path.join(tmp_path, "fine", "gt", "synth.json")))
-    assert info["noise"]["depth_sigma"] == 0.01 and info["noise"]["edge_dropout"] == N.NOISE_PRESETS["realistic"].edge_dropout
+    assert info["noise"]["depth_sigma"] == 0.01 and info["noise"]["edge_dropout"] == NOISE_PRESETS["realistic"].edge_dropout
     assert math.isclose(info["joints"][0]["state_values"]["end"], math.radians(45))
     assert runner.invoke(app, fine[:4] + ["--set", "noise.bogus=1"]).exit_code == 2
     assert runner.invoke(app, ["synth", "spaceship", "-o", str(tmp_path / "x")]).exit_code == 2

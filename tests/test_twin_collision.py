@@ -8,9 +8,10 @@ import trimesh
 from lxml import etree
 
 from twin.collision import cap_hull_vertices, part_collision
-from twin.export import ExportSettings, export
+from twin.export import export
 from twin.meshes import clean_mesh
 from twin.model import ArticulatedObject, Joint, Part
+from twin.settings import CoacdSettings, ExportSettings
 
 
 def l_shape(s: float = 1.0) -> trimesh.Trimesh:
@@ -36,7 +37,7 @@ def _collisions(urdf_path: str, link: str) -> int:
 def test_coacd_decomposes_concave_part_and_urdf_has_one_collision_per_hull(tmp_path):
     import mujoco
 
-    s = ExportSettings(collision="coacd", max_ch_vertex=32, coacd_preprocess_resolution=20)
+    s = ExportSettings(collision="coacd", max_ch_vertex=32, coacd=CoacdSettings(preprocess_resolution=20))
     L = l_shape(0.5)
     r = part_collision(L, s, "arm")
     assert r.method == "coacd" and not r.notes
@@ -45,23 +46,23 @@ def test_coacd_decomposes_concave_part_and_urdf_has_one_collision_per_hull(tmp_p
     assert 0.9 * 0.072 * 0.125 <= vol < 0.8 * L.convex_hull.volume  # tighter than the hull, covers the L
     assert all(len(h.vertices) <= 32 and h.is_watertight for h in r.hulls)
     paths = export(two_part_object(L), str(tmp_path / "a"), s)
-    n = paths.report["parts"]["arm"]["hulls"]
-    assert n >= 2 and paths.report["parts"]["arm"]["collision"] == "coacd"
+    n = paths.report.parts["arm"].hulls
+    assert n >= 2 and paths.report.parts["arm"].collision == "coacd"
     assert _collisions(paths.urdf, "arm") == n
     model = mujoco.MjModel.from_xml_path(paths.mjcf)
     arm = model.body("arm").id
     assert sum(1 for g in range(model.ngeom) if model.geom_bodyid[g] == arm and model.geom_group[g] == 3) == n
-    assert paths.report["degraded"] == []
+    assert paths.report.degraded == ()
 
 
 def test_coacd_time_limit_falls_back_to_hull_and_is_reported(tmp_path, caplog):
-    s = ExportSettings(collision="coacd", coacd_time_limit_s=0.05)
+    s = ExportSettings(collision="coacd", coacd=CoacdSettings(time_limit_s=0.05))
     with caplog.at_level("WARNING"):
         paths = export(two_part_object(l_shape(0.5)), str(tmp_path / "t"), s)
-    deg = paths.report["degraded"]
+    deg = paths.report.degraded
     assert len(deg) == 2 and all("time limit" in d and "convex hull" in d for d in deg)
     assert {d.split(":")[0] for d in deg} == {"base", "arm"}
-    assert paths.report["parts"]["arm"]["collision"] == "convex_hull" and paths.report["parts"]["arm"]["hulls"] == 1
+    assert paths.report.parts["arm"].collision == "convex_hull" and paths.report.parts["arm"].hulls == 1
     assert _collisions(paths.urdf, "arm") == 1
     assert any("time limit" in rec.getMessage() for rec in caplog.records)
     assert "time limit" in open(paths.readme).read()

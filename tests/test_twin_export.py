@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from benchgen import procedural
-from sim_checks.pybullet import capture_fds as sim_capture_fds
-from twin.export import ExportSettings, export
+from sim_checks.stdio import capture_fds as sim_capture_fds
+from twin.export import export
+from twin.settings import CoacdSettings, ExportSettings
 
 FAST = ExportSettings(collision="components")
 
@@ -103,7 +104,7 @@ def test_mjcf_and_urdf_compile_in_mujoco(exported, name):
     # joint dynamics are written, not dropped
     assert (model.dof_damping > 0).all() and (model.dof_frictionloss > 0).all() and (model.dof_armature > 0).all()
     # geom -> part mapping: every geom is in the body named after its part
-    geom_part = paths.report["geom_part"]
+    geom_part = paths.report.geom_part
     for g in range(model.ngeom):
         gname = model.geom(g).name
         assert geom_part[gname] == model.body(model.geom_bodyid[g]).name
@@ -326,9 +327,9 @@ def test_visual_budget_decimates_and_keeps_texture(tmp_path):
               {"start": 0.0, "end": 0.1})
     obj = ArticulatedObject("ball", (Part("base", base), Part("ball", ball)), (j,))
     paths = export(obj, str(tmp_path / "b"), ExportSettings(collision="convex_hull", max_visual_faces=800))
-    rep = paths.report["parts"]["ball"]
-    assert rep["input_faces"] == 5120 and rep["visual_faces"] <= 800 and rep["textured"]
-    assert rep["hulls"] == 1
+    rep = paths.report.parts["ball"]
+    assert rep.input_faces == 5120 and rep.visual_faces <= 800 and rep.textured
+    assert rep.hulls == 1
 
 
 def test_invalid_settings_are_reported_together(tmp_path):
@@ -361,11 +362,11 @@ def test_reconstruction_like_mesh_exports_and_loads(tmp_path):
               {"start": 0.0, "end": 0.1})
     obj = ArticulatedObject("soup", (Part("base", base), Part("ball", soup)), (j,))
     paths = export(obj, str(tmp_path / "soup"), ExportSettings(collision="convex_hull"))
-    rep = paths.report["parts"]["ball"]
-    assert rep["mass_source"] == "hulls" and rep["textured"]
+    rep = paths.report.parts["ball"]
+    assert rep.mass_source == "hulls" and rep.textured
     hull = trimesh.load(os.path.join(paths.assets_dir, "ball_collision_0.obj"), force="mesh")  # vertex-capped hull
     assert len(hull.vertices) <= 64
-    assert rep["mass"] == pytest.approx(300.0 * hull.volume, rel=1e-5)
+    assert rep.mass == pytest.approx(300.0 * hull.volume, rel=1e-5)
     model, out = capture_fds(lambda: mujoco.MjModel.from_xml_path(paths.scene_xml))
     assert "warning" not in out.lower()
     assert _mujoco_step(paths.scene_xml, obj, seconds=2.0) < 0.02
@@ -384,10 +385,10 @@ def test_coacd_export_of_a_procedural_object_simulates(tmp_path):
     """Default settings (CoACD) on a whole procedural object: tighter hulls than the convex hull,
     loads and simulates like the fast path."""
     obj = procedural.make("drawer", seed=0)
-    paths = export(obj, str(tmp_path / "drawer"), ExportSettings(coacd_time_limit_s=300.0))
-    assert paths.report["degraded"] == []
-    assert all(p["collision"] == "coacd" for p in paths.report["parts"].values())
-    assert paths.report["parts"]["base"]["hulls"] > 1  # the hollow carcass is not one solid hull
+    paths = export(obj, str(tmp_path / "drawer"), ExportSettings(coacd=CoacdSettings(time_limit_s=300.0)))
+    assert paths.report.degraded == ()
+    assert all(p.collision == "coacd" for p in paths.report.parts.values())
+    assert paths.report.parts["base"].hulls > 1  # the hollow carcass is not one solid hull
     for path in (paths.scene_xml, paths.urdf):
         assert _mujoco_step(path, obj) < 0.05
 

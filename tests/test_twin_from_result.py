@@ -129,7 +129,8 @@ def test_missing_canonical_mesh_uses_other_state_and_is_reported(tmp_path):
     transform, lands on the true q = 0 geometry, and the export reports the substitution."""
     import json
 
-    from twin.export import ExportSettings, export
+    from twin.export import export
+    from twin.settings import ExportSettings
 
     obj = procedural.make("drawer", seed=0)
     rdir = write_result(obj, str(tmp_path / "r"), canonical="end")
@@ -145,4 +146,4 @@ def test_missing_canonical_mesh_uses_other_state_and_is_reported(tmp_path):
     back = load_articulated(rdir)
     np.testing.assert_allclose(back.parts[1].mesh.bounds, obj.parts[1].mesh.bounds, atol=1e-6)
     paths = export(back, str(tmp_path / "a"), ExportSettings(collision="none"))
-    assert any("part 1" in n and "'start'" in n for n in paths.report["degraded"])
+    assert any("part 1" in n and "'start'" in n for n in paths.report.degraded)

@@ -87,8 +87,9 @@ def test_exported_inertial_matches_model(tmp_path):
     import mujoco
 
     from benchgen import procedural
-    from twin.export import ExportSettings, export
+    from twin.export import export
     from twin.meshes import solid_components
+    from twin.settings import ExportSettings
 
     obj = procedural.make("cabinet_door", seed=0)
     paths = export(obj, str(tmp_path / "c"), ExportSettings(collision="convex_hull", density=450.0))

@@ -132,12 +132,13 @@ def test_unseen_faces_go_to_collision_and_inertia_not_to_the_visual_mesh(tmp_pat
     j = Joint("slide", "prismatic", 0, 1, np.array([0, -1.0, 0]), np.array([0, 0, 0.15]), (0.0, 0.2),
               {"start": 0.0, "end": 0.2})
     obj = ArticulatedObject("drawer", (Part("base", base), Part("drawer", box)), (j,))
-    from twin.export import ExportSettings, export
+    from twin.export import export
+    from twin.settings import ExportSettings
 
     paths = export(obj, str(tmp_path / "drawer"), ExportSettings(collision="convex_hull"))
-    rep = paths.report["parts"]["drawer"]
+    rep = paths.report.parts["drawer"]
     vis = trimesh.util.concatenate([trimesh.load(os.path.join(paths.assets_dir, f), force="mesh")
-                                    for f in rep["visual_files"]])
+                                    for f in rep.visual_files])
     hull = trimesh.load(os.path.join(paths.assets_dir, "drawer_collision_0.obj"), force="mesh")
     assert np.ptp(vis.vertices[:, 1]) < 0.4 and np.ptp(hull.vertices[:, 1]) == pytest.approx(0.6, abs=1e-3)
-    assert any("never seen" in n for n in paths.report["notes"])
+    assert any("never seen" in n for n in paths.report.notes)

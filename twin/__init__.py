@@ -2,15 +2,16 @@
 
 Main entry points::
 
-    from twin.export import export, ExportSettings
-    paths = export(obj, "out/cabinet", ExportSettings(collision="coacd"))   # -> AssetPaths
+    from twin.export import export
+    from twin.settings import ExportSettings, CoacdSettings
+    paths = export(obj, "out/cabinet", ExportSettings(collision="coacd"))   # -> twin.layout.AssetPaths
+    paths.report                                                            # -> twin.report.ExportReport
     from twin.from_result import load_articulated
     obj = load_articulated(result_dir)                                        # ArticulationResult -> model
 
-(``twin.export`` stays the module; the function is also available as ``twin.export_asset``.)
+Modules: ``model`` (ArticulatedObject, Part, Joint), ``settings`` (ExportSettings), ``layout`` (the asset's
+bodies, joints, files and geom names), ``report`` (ExportReport, export_report.json), ``export`` (the
+exporter), ``urdf`` / ``mjcf`` / ``readme`` (writers of a layout), ``meshes`` / ``collision`` / ``inertia``
+(per-part geometry and mass), ``from_result`` (reconstruction result -> model). The package itself imports
+nothing, so ``twin.settings`` and the contract modules stay light.
 """
-from twin.export import AssetPaths, ExportSettings
-from twin.export import export as export_asset
-from twin.model import ArticulatedObject, Joint, Part
-
-__all__ = ["export_asset", "ExportSettings", "AssetPaths", "ArticulatedObject", "Part", "Joint"]

@@ -2,9 +2,10 @@
 limit) or the plain convex hull, with hull-count and hull-vertex caps suitable for MuJoCo and PyBullet.
 
 Every degradation (CoACD timed out / failed / missing) is logged and returned as a
-note so the exporter can record it in ``AssetPaths.report['degraded']``.
+note so the exporter can record it in ``ExportReport.degraded``.
 
-Run as ``python -m twin.collision IN.npz OUT.npz PARAMS.json`` this module is its own CoACD worker.
+CoACD itself runs in ``python -m twin.coacd_worker IN.npz OUT.npz PARAMS.json`` (a process that can be
+killed at the time limit).
 """
 from __future__ import annotations
 
@@ -16,16 +17,13 @@ import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
+import fast_simplification
 import numpy as np
+import trimesh
 
-from twin.meshes import clean_mesh, solid_components
-
-if TYPE_CHECKING:
-    import trimesh
-
-    from twin.export import ExportSettings
+from twin.meshes import clean_mesh, decimate, solid_components
+from twin.settings import ExportSettings
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +42,7 @@ class CollisionResult:
     """Degradations (fallbacks, caps applied), human-readable."""
 
 
-def part_collision(mesh: "trimesh.Trimesh", settings: "ExportSettings", name: str = "part") -> CollisionResult:
+def part_collision(mesh: trimesh.Trimesh, settings: ExportSettings, name: str = "part") -> CollisionResult:
     """Collision hulls for one part mesh following ``settings.collision``:
 
     - 'coacd': CoACD decomposition (time-limited subprocess; convex hull on failure, noted);
@@ -61,10 +59,8 @@ def part_collision(mesh: "trimesh.Trimesh", settings: "ExportSettings", name: st
     hulls: list = []
     if method == "coacd":
         src = m
-        if len(m.faces) > settings.coacd_max_faces:  # collision needs no fine detail; CoACD time grows with faces
-            from twin.meshes import decimate
-
-            src = decimate(m, settings.coacd_max_faces)
+        if len(m.faces) > settings.coacd.max_faces:  # collision needs no fine detail; CoACD time grows with faces
+            src = decimate(m, settings.coacd.max_faces)
             log.info("%s: %d faces decimated to %d before CoACD", name, len(m.faces), len(src.faces))
         hulls, note = run_coacd_limited(src, settings)
         if note:
@@ -88,28 +84,21 @@ def part_collision(mesh: "trimesh.Trimesh", settings: "ExportSettings", name: st
     return CollisionResult(tuple(capped), method, time.perf_counter() - t0, tuple(notes))
 
 
-def _points_mesh(p: np.ndarray):
-    import trimesh
-
+def _points_mesh(p: np.ndarray) -> trimesh.PointCloud:
     return trimesh.PointCloud(p)
 
 
-def convex_hull(mesh: "trimesh.Trimesh") -> "trimesh.Trimesh":
+def convex_hull(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     """Convex hull of the mesh vertices (qhull), outward facing."""
-    import trimesh
-
     h = trimesh.convex.convex_hull(np.asarray(mesh.vertices))
     h.fix_normals()
     return h
 
 
-def cap_hull_vertices(hull: "trimesh.Trimesh", max_vertices: int) -> "trimesh.Trimesh":
+def cap_hull_vertices(hull: trimesh.Trimesh, max_vertices: int) -> trimesh.Trimesh:
     """The hull re-made from at most ``max_vertices`` of its vertices (decimate, then re-hull)."""
     if max_vertices <= 0 or len(hull.vertices) <= max_vertices:
         return hull
-    import fast_simplification
-    import trimesh
-
     target = max(4, 2 * max_vertices - 4)  # a closed triangulated hull has F = 2V - 4
     for _ in range(6):
         V, F = fast_simplification.simplify(np.asarray(hull.vertices), np.asarray(hull.faces), target_count=target)
@@ -136,39 +125,39 @@ def _farthest_points(p: np.ndarray, k: int) -> np.ndarray:
     return p[idx]
 
 
-def coacd_params(settings: "ExportSettings") -> dict:
+def coacd_params(settings: ExportSettings) -> dict:
     """The CoACD keyword arguments taken from the export settings."""
+    c = settings.coacd
     return {
-        "threshold": float(settings.coacd_threshold),
+        "threshold": float(c.threshold),
         "max_convex_hull": int(settings.max_convex_hull),
         "max_ch_vertex": int(settings.max_ch_vertex),
-        "preprocess_resolution": int(settings.coacd_preprocess_resolution),
-        "resolution": int(settings.coacd_resolution),
-        "mcts_iterations": int(settings.coacd_mcts_iterations),
-        "mcts_nodes": int(settings.coacd_mcts_nodes),
-        "mcts_max_depth": int(settings.coacd_mcts_max_depth),
+        "preprocess_resolution": int(c.preprocess_resolution),
+        "resolution": int(c.resolution),
+        "mcts_iterations": int(c.mcts_iterations),
+        "mcts_nodes": int(c.mcts_nodes),
+        "mcts_max_depth": int(c.mcts_max_depth),
         "seed": int(settings.seed),
     }
 
 
-def run_coacd_limited(mesh: "trimesh.Trimesh", settings: "ExportSettings") -> tuple[list, str | None]:
-    """CoACD in a child process killed after ``settings.coacd_time_limit_s``.
+def run_coacd_limited(mesh: trimesh.Trimesh, settings: ExportSettings) -> tuple[list, str | None]:
+    """CoACD in a child process killed after ``settings.coacd.time_limit_s``.
 
     Returns (hulls, None) on success, or ([], reason) when it timed out / failed / is not installed."""
-    import trimesh
-
+    limit = settings.coacd.time_limit_s
     with tempfile.TemporaryDirectory(prefix="coacd_") as tmp:
         src, dst, prm = (os.path.join(tmp, n) for n in ("in.npz", "out.npz", "params.json"))
         np.savez(src, vertices=np.asarray(mesh.vertices, np.float64), faces=np.asarray(mesh.faces, np.int64))
         with open(prm, "w") as f:
             json.dump(coacd_params(settings), f)
-        cmd = [sys.executable, "-m", "twin.collision", src, dst, prm]
-        env = dict(os.environ, OMP_NUM_THREADS=str(max(1, settings.coacd_threads)))
+        cmd = [sys.executable, "-m", "twin.coacd_worker", src, dst, prm]
+        env = dict(os.environ, OMP_NUM_THREADS=str(max(1, settings.coacd.threads)))
         try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=settings.coacd_time_limit_s, env=env,
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=limit, env=env,
                                   cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
         except subprocess.TimeoutExpired:
-            return [], f"CoACD exceeded its time limit of {settings.coacd_time_limit_s:g} s"
+            return [], f"CoACD exceeded its time limit of {limit:g} s"
         if proc.returncode != 0 or not os.path.isfile(dst):
             tail = (proc.stderr or proc.stdout or "").strip().splitlines()[-1:] or ["no output"]
             return [], f"CoACD failed (exit {proc.returncode}: {tail[0][:200]})"
@@ -183,26 +172,3 @@ def run_coacd_limited(mesh: "trimesh.Trimesh", settings: "ExportSettings") -> tu
             return [], "CoACD returned no usable hull"
         hulls.sort(key=lambda h: -h.volume)
         return hulls, None
-
-
-def _worker(src: str, dst: str, prm: str) -> int:
-    """Child process: read the mesh, run CoACD, write the hulls."""
-    try:
-        import coacd
-    except ImportError:
-        print("coacd is not installed: pip install coacd", file=sys.stderr)
-        return 3
-    coacd.set_log_level("error")
-    data = np.load(src)
-    with open(prm) as f:
-        params = json.load(f)
-    parts = coacd.run_coacd(coacd.Mesh(data["vertices"], data["faces"]), **params)
-    out = {"count": np.array(len(parts))}
-    for i, (v, f) in enumerate(parts):
-        out[f"v{i}"], out[f"f{i}"] = np.asarray(v, np.float64), np.asarray(f, np.int64)
-    np.savez(dst, **out)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(_worker(*sys.argv[1:4]))

@@ -5,7 +5,7 @@ joint values; the model wants geometry at q = 0, so each movable part is moved b
 motion at the canonical value (identity when that value is 0, the usual case). A part whose canonical
 mesh is missing is taken from the other state and moved by the inverse of the result's recorded
 state-to-state transform (noted in ``meta['conversion_degraded']``, which the exporter copies into
-``report['degraded']``). Joint limits span the observed values, widened
+``ExportReport.degraded``). Joint limits span the observed values, widened
 by ``limit_margin`` × range on each side.
 """
 from __future__ import annotations
@@ -15,7 +15,9 @@ import os
 import re
 
 import numpy as np
+import trimesh
 
+from gear.io.result import load_result, part_mesh_path
 from twin.model import ArticulatedObject, Joint, Part
 
 log = logging.getLogger(__name__)
@@ -26,9 +28,7 @@ def _safe(name: str) -> str:
     return s if s and not s[0].isdigit() else f"p_{s}"
 
 
-def _load_mesh(path: str):
-    import trimesh
-
+def _load_mesh(path: str) -> trimesh.Trimesh:
     m = trimesh.load(path, process=False, force="mesh")
     if not isinstance(m, trimesh.Trimesh) or len(m.faces) == 0:
         raise ValueError(f"{path}: no triangles")
@@ -41,10 +41,8 @@ def _state_order(result) -> tuple[str, ...]:
     return tuple(first + sorted(names - set(first)))
 
 
-def _part_mesh(result_dir: str, result, k: int, notes: list[str]):
+def _part_mesh(result_dir: str, result, k: int, notes: list[str]) -> trimesh.Trimesh:
     """Part k's mesh at the canonical state (world frame)."""
-    from gear.io.result import part_mesh_path
-
     c = result.canonical_state
     path = part_mesh_path(result_dir, result, k, c)
     if path and os.path.isfile(path):
@@ -115,6 +113,4 @@ def result_to_object(result, result_dir: str, limit_margin: float = 0.0, name: s
 
 def load_articulated(result_dir: str, limit_margin: float = 0.0, name: str | None = None) -> ArticulatedObject:
     """Read RESULT_DIR (result.json + part meshes) into an ``ArticulatedObject``."""
-    from gear.io.result import load_result
-
     return result_to_object(load_result(result_dir), result_dir, limit_margin, name)

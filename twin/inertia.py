@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from twin.meshes import solid_components
+
 log = logging.getLogger(__name__)
 
 
@@ -46,8 +48,6 @@ def volume_source(mesh, hulls) -> tuple[str, list]:
     """Which solids define the volume: ('mesh', closed pieces) when every piece of the mesh is watertight
     with positive volume, else
     ('hulls', hulls) or ('convex_hull', [hull of mesh])."""
-    from twin.meshes import solid_components
-
     pieces = solid_components(mesh)
     if pieces and all(p.is_watertight and p.is_winding_consistent and p.volume > 0 for p in pieces):
         return "mesh", pieces

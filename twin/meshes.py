@@ -14,35 +14,25 @@ from __future__ import annotations
 
 import logging
 import os
-from dataclasses import dataclass
 
+import fast_simplification
 import numpy as np
+import trimesh
+from PIL import Image
+from scipy.spatial import cKDTree
+
+from gear.io.result import UNSEEN_ALPHA
+from twin.layout import VisualPiece
 
 log = logging.getLogger(__name__)
 
 DEFAULT_RGBA = (0.7, 0.7, 0.7, 1.0)
 
 
-@dataclass(frozen=True)
-class VisualPiece:
-    """One visual mesh file of a part (a part may have several, one per material)."""
-
-    mesh_file: str
-    """OBJ file name inside the assets folder."""
-    texture_file: str | None
-    """PNG file name inside the assets folder, or None for a plain colour."""
-    rgba: tuple[float, float, float, float]
-    """Material colour (white when textured, so the texture is not tinted)."""
-    num_faces: int
-    """Triangles written."""
-
-
 def seen_faces(mesh) -> np.ndarray:
     """[F] bool: faces with no vertex marked unseen (alpha ``gear.io.result.UNSEEN_ALPHA``: geometry
     no view saw, e.g. a swept drawer box, which goes into collision and inertia but not into the visual
     mesh); all True for meshes with texture or face colours."""
-    from gear.io.result import UNSEEN_ALPHA
-
     vis = getattr(mesh, "visual", None)
     if vis is None or getattr(vis, "kind", None) != "vertex":
         return np.ones(len(mesh.faces), bool)
@@ -77,8 +67,6 @@ def solid_components(mesh) -> list:
     """Closed pieces of a mesh, vertices merged by position only (uv seams ignored): the face groups in
     ``mesh.metadata['solid_faces']`` when present (meshes made of primitives), else its connected
     components. The caller checks watertightness."""
-    import trimesh
-
     counts = mesh.metadata.get("solid_faces") if isinstance(getattr(mesh, "metadata", None), dict) else None
     if not counts or sum(counts) != len(mesh.faces):
         m = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=True)
@@ -95,12 +83,6 @@ def decimate(mesh, max_faces: int, seed: int = 0):
     the surviving vertices. Returns the mesh unchanged when it is within budget."""
     if len(mesh.faces) <= max_faces:
         return mesh
-    try:
-        import fast_simplification
-    except ImportError as e:  # pragma: no cover - core dependency
-        raise ImportError("decimation needs fast-simplification: pip install fast-simplification") from e
-    import trimesh
-
     V = np.asarray(mesh.vertices, np.float64)  # [V, 3]
     F = np.asarray(mesh.faces, np.int64)  # [F, 3]
     _, _, collapses = fast_simplification.simplify(V, F, target_count=int(max_faces), return_collapses=True)
@@ -117,8 +99,6 @@ def decimate(mesh, max_faces: int, seed: int = 0):
         out.visual = trimesh.visual.ColorVisuals(out, vertex_colors=np.clip(vc, 0, 255).astype(np.uint8))
     elif kind == "face":
         log.info("decimation: face colours are re-sampled from the nearest original face centre")
-        from scipy.spatial import cKDTree
-
         _, idx = cKDTree(mesh.triangles_center).query(out.triangles_center)
         out.visual = trimesh.visual.ColorVisuals(out, face_colors=np.asarray(mesh.visual.face_colors)[idx])
     log.info("decimated %d -> %d faces", len(F), len(out.faces))
@@ -178,8 +158,6 @@ def write_visual(mesh, assets_dir: str, stem: str, max_materials: int = 8, cell_
     V = np.asarray(mesh.vertices, np.float64)  # [V, 3]
     F = np.asarray(mesh.faces, np.int64)  # [F, 3]
     if kind == "texture":
-        from PIL import Image
-
         img = _image(mesh)
         img = img if isinstance(img, Image.Image) else Image.fromarray(np.asarray(img))
         png = f"{stem}.png"
@@ -206,8 +184,6 @@ def write_visual(mesh, assets_dir: str, stem: str, max_materials: int = 8, cell_
         return pieces
     png = f"{stem}.png"
     uv, face_uv, image = bake_corner_colours(V, F, corner, cell_px)
-    from PIL import Image
-
     Image.fromarray(image).save(os.path.join(assets_dir, png))
     _write_obj(os.path.join(assets_dir, f"{stem}.obj"), V, F, uv, face_uv, png, (1, 1, 1, 1))
     return [VisualPiece(f"{stem}.obj", png, (1.0, 1.0, 1.0, 1.0), len(F))]

@@ -1,4 +1,4 @@
-"""MJCF writer (lxml) for an ``AssetLayout`` built by ``twin.export``, plus the menagerie-style
+"""MJCF writer (lxml) for a ``twin.layout.AssetLayout`` built by ``twin.export``, plus the menagerie-style
 ``scene.xml`` (floor + light, the asset included).
 
 Defaults: class ``{asset}`` holds class ``visual`` (mesh geoms, group 2, contype/conaffinity 0, no
@@ -11,13 +11,10 @@ to the world and MuJoCo does not filter those.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from lxml import etree
 
-if TYPE_CHECKING:
-    from twin.export import AssetLayout, JointAsset, PartAsset
+from twin.layout import AssetLayout, JointAsset, PartAsset, geom_names
 
 
 def _v(x) -> str:
@@ -32,9 +29,7 @@ def _defaults(root: etree._Element, cls: str) -> None:
     etree.SubElement(col, "geom", type="mesh", group="3", condim="3", solimp="0.95 0.99 0.001")
 
 
-def _assets(root: etree._Element, layout: "AssetLayout") -> None:
-    from twin.export import geom_names
-
+def _assets(root: etree._Element, layout: AssetLayout) -> None:
     a = etree.SubElement(root, "asset")
     for pa in layout.parts:
         names = geom_names(pa)
@@ -50,7 +45,7 @@ def _assets(root: etree._Element, layout: "AssetLayout") -> None:
             etree.SubElement(a, "mesh", name=names[len(pa.visuals) + k], file=f)
 
 
-def _joint(body: etree._Element, ja: "JointAsset") -> None:
+def _joint(body: etree._Element, ja: JointAsset) -> None:
     etree.SubElement(body, "joint", name=ja.name, type="hinge" if ja.type == "revolute" else "slide",
                      pos="0 0 0", axis=_v(ja.axis), limited="true", range=_v(ja.limits),
                      damping=f"{ja.damping:.9g}", frictionloss=f"{ja.frictionloss:.9g}",
@@ -58,9 +53,7 @@ def _joint(body: etree._Element, ja: "JointAsset") -> None:
                      actuatorfrclimited="true")
 
 
-def _body(parent_el: etree._Element, pa: "PartAsset", parent_pos: np.ndarray, ja: "JointAsset | None") -> etree._Element:
-    from twin.export import geom_names
-
+def _body(parent_el: etree._Element, pa: PartAsset, parent_pos: np.ndarray, ja: JointAsset | None) -> etree._Element:
     b = etree.SubElement(parent_el, "body", name=pa.name, pos=_v(pa.pos - parent_pos))
     etree.SubElement(b, "inertial", pos=_v(pa.com), mass=f"{pa.mass:.9g}",
                      fullinertia=_v(pa.inertia[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]))
@@ -76,12 +69,12 @@ def _body(parent_el: etree._Element, pa: "PartAsset", parent_pos: np.ndarray, ja
     return b
 
 
-def class_name(layout: "AssetLayout") -> str:
+def class_name(layout: AssetLayout) -> str:
     """The asset's top default class (its name, unless that clashes with MuJoCo's or ours)."""
     return f"{layout.name}_asset" if layout.name in ("main", "visual", "collision") else layout.name
 
 
-def mjcf_tree(layout: "AssetLayout") -> etree._ElementTree:
+def mjcf_tree(layout: AssetLayout) -> etree._ElementTree:
     """The MJCF document (asset.xml) for ``layout``."""
     cls = class_name(layout)
     root = etree.Element("mujoco", model=layout.name)
@@ -107,7 +100,7 @@ def mjcf_tree(layout: "AssetLayout") -> etree._ElementTree:
     return etree.ElementTree(root)
 
 
-def _excludes(root: etree._Element, layout: "AssetLayout") -> None:
+def _excludes(root: etree._Element, layout: AssetLayout) -> None:
     names = [pa.name for pa in layout.parts if pa.collisions]
     parent = {pa.name: pa.parent for pa in layout.parts}
     pairs = [] if layout.self_collision else [
@@ -122,13 +115,13 @@ def _excludes(root: etree._Element, layout: "AssetLayout") -> None:
             etree.SubElement(c, "exclude", body1=a, body2=b)
 
 
-def write_mjcf(layout: "AssetLayout", path: str) -> str:
+def write_mjcf(layout: AssetLayout, path: str) -> str:
     """Write asset.xml; returns ``path``."""
     mjcf_tree(layout).write(path, pretty_print=True, encoding="utf-8")
     return path
 
 
-def write_scene(layout: "AssetLayout", path: str, asset_file: str = "asset.xml") -> str:
+def write_scene(layout: AssetLayout, path: str, asset_file: str = "asset.xml") -> str:
     """Write scene.xml: the asset included, a checker floor at the object's lowest point, a light and
     a camera framing the object (sizes relative to the object's diagonal)."""
     d = max(layout.diagonal, 1e-6)

@@ -1,4 +1,4 @@
-"""URDF writer (lxml) for an ``AssetLayout`` built by ``twin.export``.
+"""URDF writer (lxml) for a ``twin.layout.AssetLayout`` built by ``twin.export``.
 
 One link per part (base first), one joint per movable part with its origin at the pivot (relative to
 the parent link frame, no rotation), the axis in the joint frame, limits, effort/velocity and
@@ -8,20 +8,17 @@ importer find the meshes and keep our inertials; other parsers ignore it.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from lxml import etree
 
-if TYPE_CHECKING:
-    from twin.export import AssetLayout, PartAsset
+from twin.layout import AssetLayout, PartAsset, geom_names
 
 
 def _v(x) -> str:
     return " ".join(f"{float(a) + 0.0:.9g}" for a in np.asarray(x).reshape(-1))  # + 0.0: no "-0"
 
 
-def _inertial(link: etree._Element, pa: "PartAsset") -> None:
+def _inertial(link: etree._Element, pa: PartAsset) -> None:
     e = etree.SubElement(link, "inertial")
     etree.SubElement(e, "origin", xyz=_v(pa.com), rpy="0 0 0")
     etree.SubElement(e, "mass", value=f"{pa.mass:.9g}")
@@ -30,9 +27,7 @@ def _inertial(link: etree._Element, pa: "PartAsset") -> None:
                      iyy=f"{I[1, 1]:.9g}", iyz=f"{I[1, 2]:.9g}", izz=f"{I[2, 2]:.9g}")
 
 
-def _link(robot: etree._Element, pa: "PartAsset", assets_rel: str) -> None:
-    from twin.export import geom_names
-
+def _link(robot: etree._Element, pa: PartAsset, assets_rel: str) -> None:
     link = etree.SubElement(robot, "link", name=pa.name)
     _inertial(link, pa)
     names = geom_names(pa)
@@ -52,7 +47,7 @@ def _link(robot: etree._Element, pa: "PartAsset", assets_rel: str) -> None:
         etree.SubElement(geo, "mesh", filename=f"{assets_rel}/{f}", scale="1 1 1")
 
 
-def urdf_tree(layout: "AssetLayout", assets_rel: str = "assets") -> etree._ElementTree:
+def urdf_tree(layout: AssetLayout, assets_rel: str = "assets") -> etree._ElementTree:
     """The URDF document for ``layout``."""
     robot = etree.Element("robot", name=layout.name)
     mj = etree.SubElement(robot, "mujoco")
@@ -73,7 +68,7 @@ def urdf_tree(layout: "AssetLayout", assets_rel: str = "assets") -> etree._Eleme
     return etree.ElementTree(robot)
 
 
-def write_urdf(layout: "AssetLayout", path: str, assets_rel: str = "assets") -> str:
+def write_urdf(layout: AssetLayout, path: str, assets_rel: str = "assets") -> str:
     """Write the URDF to ``path`` (mesh paths relative to it); returns ``path``."""
     urdf_tree(layout, assets_rel).write(path, pretty_print=True, xml_declaration=True, encoding="utf-8")
     return path

@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from gear.em.blend import blended_motion, knn_loss, move, render_view, view_loss
 from gear.em.data import ViewSet
@@ -36,17 +39,17 @@ def estep_loss(surfels, logits: torch.Tensor, dqs: torch.Tensor, train: tuple[Vi
         out = render_view(g, vs, i, features=probs)
         masks = out.features.permute(2, 0, 1)  # [K+1, H, W]
         ce = masks.new_zeros(())
-        if vs.regions and s.lambda_sam > 0:
+        if vs.regions and s.regions.weight > 0:
             target = aggregate_regions(vs.regions[i], masks, boost)
             ce = mask_cross_entropy(masks, target)
         lr = view_loss(out, vs, i)
         if st == 0 and not surfels.colors.requires_grad:
             lr = lr.detach()  # constant w.r.t. the masks
-        total = total + lr + s.lambda_sam * ce
-        info[f"render{st}"], info[f"ce{st}"] = float(lr), float(ce)
+        total = total + lr + s.regions.weight * ce
+        info[f"render{st}"], info[f"ce{st}"] = float(lr.detach()), float(ce.detach())  # records, not gradients
     kl = knn_loss(probs, neighbors)
-    info["knn"] = float(kl)
-    return total + s.lambda_knn * kl, info
+    info["knn"] = float(kl.detach())
+    return total + s.knn.weight * kl, info
 
 
 def run_estep(surfels_fn, logits: torch.Tensor, dqs: torch.Tensor, train: tuple[ViewSet, ViewSet], iters: int,
@@ -56,7 +59,7 @@ def run_estep(surfels_fn, logits: torch.Tensor, dqs: torch.Tensor, train: tuple[
     canonical surfels (so appearance parameters in ``extra_params`` may train too). Returns per-iteration
     loss records."""
     logits.requires_grad_(True)
-    groups = [{"params": [logits], "lr": s.lr_mask}] + (extra_params or [])
+    groups = [{"params": [logits], "lr": s.lr.mask}] + (extra_params or [])
     opt = torch.optim.Adam(groups)
     hist = []
     for it in range(iters):
@@ -76,10 +79,10 @@ def run_estep(surfels_fn, logits: torch.Tensor, dqs: torch.Tensor, train: tuple[
 def geometric_relabel(means: np.ndarray, labels: np.ndarray, transforms: np.ndarray, cloud: DepthCloud,
                       scale: float, s: EMSettings) -> tuple[np.ndarray, int]:
     """Hard labels [N] moved to the part whose motion (transforms [K+1, 4, 4]) brings a surfel (means
-    [N, 3]) closest to the other state's depth, when that part is within ``geometric_radius`` and beats
-    the current part by ``geometric_margin`` (both relative to ``scale``). Returns (labels, changed)."""
-    radius = match_radius(cloud, s.geometric_radius, scale)  # never below the data's resolution
-    margin = max(s.geometric_margin * scale, 0.5 * cloud.spacing)
+    [N, 3]) closest to the other state's depth, when that part is within ``geometric.radius`` and beats
+    the current part by ``geometric.margin`` (both relative to ``scale``). Returns (labels, changed)."""
+    radius = match_radius(cloud, s.geometric.radius, scale)  # never below the data's resolution
+    margin = max(s.geometric.margin * scale, 0.5 * cloud.spacing)
     res = point_residuals(means, transforms, cloud, radius)  # [N, K+1]
     best = res.argmin(axis=1)
     cur = res[np.arange(len(labels)), labels]
@@ -92,10 +95,6 @@ def connected_cleanup(means: np.ndarray, labels: np.ndarray, radius: float) -> t
     """A rigid part is one connected body: for every movable part keep the largest connected piece of its
     surfels (neighbours within ``radius``); every other piece goes to the part most of its neighbours
     belong to (static when none). Returns (labels, changed)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     out = labels.copy()
     tree = cKDTree(means)
     for k in range(1, int(labels.max()) + 1):
@@ -118,9 +117,3 @@ def connected_cleanup(means: np.ndarray, labels: np.ndarray, radius: float) -> t
             out[piece] = np.bincount(votes).argmax() if len(votes) else 0
     return out, int((out != labels).sum())
 
-
-def logits_from_labels(labels: torch.Tensor, num_parts: int, magnitude: float) -> torch.Tensor:
-    """[N] long -> [N, K+1] logits with ``magnitude`` on the labelled part, 0 elsewhere."""
-    out = torch.zeros(len(labels), num_parts)
-    out[torch.arange(len(labels)), labels] = magnitude
-    return out

@@ -2,7 +2,7 @@
 a trimmed point-to-plane ICP (full rigid or translation-only) of a part's surfels against it.
 
 All distances are given relative to the object's bounding diagonal by the caller (see ``icp_refine``'s
-``scale``), never as absolute units. numpy / scipy only.
+``scale``), never as absolute units. numpy / scipy only (depth edges: gear.em.regions).
 """
 from __future__ import annotations
 
@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
+
+from gear.em.regions import depth_edges
 
 
 @dataclass(frozen=True)
@@ -70,8 +72,6 @@ def depth_normals(pts: np.ndarray, valid: np.ndarray, cam_center: np.ndarray) ->
 def depth_cloud(cameras, depth: np.ndarray, alpha: np.ndarray, voxel: float, edge_rel_jump: float = 0.02) -> DepthCloud:
     """Oriented cloud of N depth maps [N, H, W] (with alpha [N, H, W]), voxel-averaged at ``voxel``.
     Pixels next to a relative depth jump > ``edge_rel_jump`` are dropped (mixed / silhouette depth)."""
-    from gear.em.regions import depth_edges
-
     P, N = [], []
     for cam, d, a in zip(cameras, depth, alpha):
         valid = (d > 0) & (a > 0.5) & ~depth_edges(d, edge_rel_jump)

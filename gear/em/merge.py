@@ -12,9 +12,12 @@ same amount), are kept apart.
 from __future__ import annotations
 
 import numpy as np
-import torch
+from scipy.spatial import cKDTree
 
-from gear.em.dualquat import dq_to_matrix
+from gear.em.icp import DepthCloud, match_radius
+from gear.em.settings import EMSettings
+from gear.em.snap import compare_fits, fits_as_well
+from gear.em.state import EMState, drop_part
 
 
 def motion_gap(means: np.ndarray, Ta: np.ndarray, Tb: np.ndarray) -> float:
@@ -24,8 +27,6 @@ def motion_gap(means: np.ndarray, Ta: np.ndarray, Tb: np.ndarray) -> float:
 
 
 def _touch(a: np.ndarray, b: np.ndarray, radius: float) -> bool:
-    from scipy.spatial import cKDTree
-
     if len(a) == 0 or len(b) == 0:
         return False
     d, _ = cKDTree(a).query(b, k=1, distance_upper_bound=radius)
@@ -55,32 +56,46 @@ def duplicate_pairs(means: np.ndarray, labels: np.ndarray, transforms: np.ndarra
     return sorted(out, key=lambda p: p["gap_rel"])
 
 
-def merge_duplicates(means: np.ndarray, logits: torch.Tensor, dqs: torch.Tensor, types: tuple, angles: list,
-                     scale: float, tol: float, touch_radius: float, explains=None):
+def merge_duplicates(means: np.ndarray, state: EMState, scale: float, tol: float, touch_radius: float,
+                     explains=None) -> tuple[EMState, list[dict]]:
     """Merge every pair of parts from ``duplicate_pairs`` (repeatedly, most similar first).
 
-    logits [N, K+1], dqs [K+1, 8]; the merged part keeps the motion of the part with more surfels and
-    its mask logit is the log-sum-exp of both. Returns (logits, dqs, types, angles, merges: list of
-    dict(kept, removed, gap_rel), in the part numbering before each merge)."""
+    The merged part keeps the motion of the part with more surfels and its mask logit is the
+    log-sum-exp of both (``gear.em.state.drop_part``). Returns (state with one part fewer per merge,
+    merges: list of dict(kept, removed, gap_rel, by), in the part numbering before each merge)."""
     merges = []
     while True:
-        labels = logits.argmax(1).numpy()
-        T = dq_to_matrix(dqs.double()).numpy()
-        pairs = duplicate_pairs(means, labels, T, scale, tol, touch_radius, explains)
+        pairs = duplicate_pairs(means, state.labels.numpy(), state.transforms(), scale, tol, touch_radius, explains)
         if not pairs:
-            return logits, dqs, types, angles, merges
+            return state, merges
         keep, drop = pairs[0]["a"], pairs[0]["b"]
-        logits, dqs, types, angles = drop_part(logits, dqs, types, angles, drop, keep)
+        state = drop_part(state, drop, keep)
         merges.append({"kept": keep, "removed": drop, "gap_rel": pairs[0]["gap_rel"], "by": pairs[0]["by"]})
 
 
-def drop_part(logits: torch.Tensor, dqs: torch.Tensor, types: tuple, angles: list, drop: int, into: int):
-    """Remove part ``drop`` (>= 1); its surfels join part ``into`` (mask logit = log-sum-exp of both).
-    logits [N, K+1], dqs [K+1, 8] -> [N, K], [K, 8]; types / angles lose the entry when they have one."""
-    logits = logits.clone()
-    logits[:, into] = torch.logsumexp(torch.stack([logits[:, into], logits[:, drop]]), dim=0)
-    cols = [k for k in range(logits.shape[1]) if k != drop]
-    logits, dqs = logits[:, cols].contiguous(), dqs[cols].contiguous()
-    types = tuple(types[k] for k in cols) if len(types) > max(cols) else types
-    angles = [angles[k] for k in cols] if len(angles) > max(cols) else angles
-    return logits, dqs, types, angles
+def depth_explains(cloud: DepthCloud | None, src: tuple, scale: float, s: EMSettings):
+    """callable(big, small, transforms [K+1, 4, 4], surfel labels [N]) -> bool: the bigger part's motion
+    puts the smaller part's observed depth (``src`` = ICP source points [M, 3], normals [M, 3], surfel
+    index [M]) on the other state's depth ``cloud`` as well as its own motion does
+    (``gear.em.snap.compare_fits`` within ``merge.rmse_tol`` / ``merge.min_common``); None without depth."""
+    if cloud is None:
+        return None
+    src_p, src_n, surf = src
+    radius = match_radius(cloud, min(s.icp.radii), scale)
+
+    def explains(big, small, T, labels) -> bool:
+        sel = labels[surf] == small
+        if sel.sum() < 10:
+            return False
+        fit = compare_fits(src_p[sel], src_n[sel], cloud, T[small], T[big], radius)
+        return fits_as_well(fit, s.merge.rmse_tol, s.merge.min_common)
+
+    return explains
+
+
+def merge_alike(state: EMState, means: np.ndarray, spacing: float, src: tuple, cloud: DepthCloud | None,
+                scale: float, s: EMSettings) -> tuple[EMState, list[dict]]:
+    """``merge_duplicates`` with the settings' tolerance, parts touching within ``connectivity.radius`` x
+    the median surfel ``spacing``, and the depth test of ``depth_explains``."""
+    return merge_duplicates(means, state, scale, s.merge.tol, spacing * s.connectivity.radius,
+                            depth_explains(cloud, src, scale, s))

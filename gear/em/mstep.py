@@ -15,15 +15,13 @@ import torch
 
 from gear.em.blend import hard_motion, move, render_view, view_loss
 from gear.em.data import ViewSet
-from gear.em.dualquat import dq_from_matrix, dq_identity, dq_normalize, dq_to_matrix, quat_angle
+from gear.em.dualquat import dq_from_matrix, dq_identity, dq_normalize, dq_to_matrix, quat_angle, quat_to_matrix
 from gear.em.icp import DepthCloud, icp_refine
 from gear.em.settings import EMSettings
 
 
 def surfel_normals(quats: torch.Tensor) -> torch.Tensor:
     """[N, 4] surfel rotations -> [N, 3] normals (third column of the rotation)."""
-    from gear.em.dualquat import quat_to_matrix
-
     return quat_to_matrix(quats)[..., :, 2]
 
 
@@ -51,9 +49,9 @@ def icp_warm_start(means: np.ndarray, normals: np.ndarray, labels: np.ndarray, d
             continue
         T0 = dq_to_matrix(out[k].double()).numpy()
         prismatic = joint_types[k] == "prismatic"
-        r = icp_refine(means[sel], normals[sel], cloud, T0, scale, radii=s.icp_radii, iters_per_radius=s.icp_iters,
+        r = icp_refine(means[sel], normals[sel], cloud, T0, scale, radii=s.icp.radii, iters_per_radius=s.icp.iters,
                        translation_only=prismatic,
-                       degenerate=s.icp_degenerate_prismatic if prismatic else s.icp_degenerate)
+                       degenerate=s.icp.degenerate_prismatic if prismatic else s.icp.degenerate)
         out[k] = dq_from_matrix(torch.from_numpy(r.transform)).to(out.dtype)
         info.append({"part": k, "rmse_rel": r.rmse / scale, "inliers": r.inlier_fraction})
     return out, info
@@ -73,8 +71,8 @@ def run_mstep(surfels_fn, labels: torch.Tensor, dqs: torch.Tensor, joint_types: 
     start = project_motions(dqs, joint_types)
     p_r = start[:, :4].clone().requires_grad_(True)  # [K+1, 4] real (rotation) parts
     p_d = start[:, 4:].clone().requires_grad_(True)  # [K+1, 4] dual (translation) parts
-    opt = torch.optim.Adam([{"params": [p_r], "lr": s.lr_rotation},
-                            {"params": [p_d], "lr": s.lr_translation * scale}] + (extra_params or []))
+    opt = torch.optim.Adam([{"params": [p_r], "lr": s.lr.rotation},
+                            {"params": [p_d], "lr": s.lr.translation * scale}] + (extra_params or []))
     frozen_r = torch.zeros_like(p_r, dtype=torch.bool)
     frozen_r[0] = True
     for k, jt in enumerate(joint_types):

@@ -5,8 +5,6 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from gear.em.data import ViewSet, make_viewset
 from gear.em.icp import DepthCloud, depth_cloud
 from gear.em.regions import propose_regions
@@ -35,8 +33,6 @@ class EMPrep:
     """Held-out views (canonical, other) at the final EM resolution."""
     notes: list = field(default_factory=list)
     """Degradations."""
-    final: tuple | None = None
-    """(labels [N], transforms [K+1, 4, 4]) of the final parts, set by the joint stage."""
     _cache: dict = field(default_factory=dict, repr=False)
     scene: object = field(default=None, repr=False)
 
@@ -52,12 +48,12 @@ class EMPrep:
 def scene_regions(scene, canonical: int, s: EMSettings) -> tuple[tuple, str, list]:
     """Region maps for the canonical and the other state's train views; records the source."""
     maps, sources, notes = [], [], []
-    if s.lambda_sam <= 0:
+    if s.regions.weight <= 0:
         return (None, None), "none", notes
     for st in (scene.states[canonical], scene.states[1 - canonical]):
         v = st.train
-        rp = propose_regions(v.rgb, v.depth, v.alpha, v.regions, sam_checkpoint=s.sam_checkpoint or None,
-                             use_scene=s.use_scene_regions)
+        rp = propose_regions(v.rgb, v.depth, v.alpha, v.regions, sam_checkpoint=s.regions.sam_checkpoint or None,
+                             use_scene=s.regions.use_scene)
         maps.append(rp.maps)
         sources.append(rp.source)
         notes.extend(rp.notes)
@@ -74,10 +70,10 @@ def prepare_em(scene, canonical: int, scale: float, s: EMSettings) -> EMPrep:
     notes += rnotes
     other = scene.states[1 - canonical]
     cloud = cloud_c = None
-    if s.icp_warm_start or s.geometric_estep:
-        cloud = depth_cloud(other.train.cameras, other.train.depth, other.train.alpha, s.cloud_voxel * scale)
+    if s.icp.warm_start or s.geometric.enabled:
+        cloud = depth_cloud(other.train.cameras, other.train.depth, other.train.alpha, s.icp.cloud_voxel * scale)
         can = scene.states[canonical].train
-        cloud_c = depth_cloud(can.cameras, can.depth, can.alpha, s.cloud_voxel * scale)
+        cloud_c = depth_cloud(can.cameras, can.depth, can.alpha, s.icp.cloud_voxel * scale)
     test = []
     for st in (scene.states[canonical], other):
         views = st.test if len(st.test) else st.train

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from skimage.measure import label
+from skimage.segmentation import felzenszwalb
 
 log = logging.getLogger(__name__)
 
@@ -51,9 +53,6 @@ def builtin_regions(rgb: np.ndarray, depth: np.ndarray, alpha: np.ndarray, *, sc
                     sigma: float = 0.5, min_size_frac: float = 5e-4, depth_rel_jump: float = 0.03) -> np.ndarray:
     """Felzenszwalb superpixels on RGB [H, W, 3], cut at depth discontinuities of ``depth`` [H, W],
     restricted to the foreground ``alpha`` [H, W] > 0.5 -> [H, W] int32 (-1 outside regions)."""
-    from skimage.measure import label
-    from skimage.segmentation import felzenszwalb
-
     h, w = depth.shape
     fg = alpha > 0.5
     seg = felzenszwalb(rgb.astype(np.float64), scale=scale, sigma=sigma, min_size=max(4, int(min_size_frac * h * w)))
@@ -66,7 +65,7 @@ def sam_regions(rgb: np.ndarray, alpha: np.ndarray, checkpoint: str, model_type:
                 device: str = "cpu") -> np.ndarray:
     """SAM automatic-mode masks of one RGB view painted into one id map (smaller masks on top)."""
     try:
-        from segment_anything import SamAutomaticMaskGenerator, sam_model_registry
+        from segment_anything import SamAutomaticMaskGenerator, sam_model_registry  # optional: the `sam` extra
     except ImportError as e:  # pragma: no cover - depends on the optional extra
         raise ImportError("SAM regions need the `sam` extra: pip install 'gear-twin[sam]'") from e
     gen = _sam_generator(checkpoint, model_type, device, sam_model_registry, SamAutomaticMaskGenerator)

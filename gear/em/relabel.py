@@ -11,6 +11,7 @@ canonical state. Motions are not changed; part meshes, surfel counts and pivots 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from gear.freespace import DepthViews, seen_through
 
@@ -21,8 +22,6 @@ def free_space_relabel(means: np.ndarray, labels: np.ndarray, transforms: np.nda
     (``transforms`` [K+1, 4, 4], canonical -> other) puts in space seen through by at least
     ``min_views`` views of the other state (``margin`` scene units of depth) to the nearest part whose
     motion puts it in none. Returns (labels, record with the counts per transition)."""
-    from scipy.spatial import cKDTree
-
     K1 = len(transforms)
     seen = np.stack([seen_through(means @ T[:3, :3].T + T[:3, 3], other, margin) for T in transforms], 1)  # [N, K+1]
     bad = np.flatnonzero(seen[np.arange(len(labels)), labels] >= min_views)

@@ -1,8 +1,180 @@
-"""EMSettings: every knob of the EM refinement (presets in configs/*.toml, table [em])."""
+"""EMSettings: every knob of the EM refinement (presets in configs/*.toml, table [em]).
+
+The schedule is EMSettings' own fields; every other concern is one nested frozen dataclass, set in a
+preset as a sub-table (``[em.icp]``) or on the command line as a dotted path (``--set em.icp.iters=20``):
+learning rates, surfel appearance, region aggregation, KNN smoothness, ICP, the geometric E-step warm
+start, connectivity, and the model-selection passes after the EM (prune, axis snap, merge, free-space
+relabel; gear.em.selection).
+"""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
+
+
+@dataclass(frozen=True)
+class LearningRates:
+    """Adam learning rates of the E- and M-steps."""
+
+    mask: float = 0.05
+    """Adam learning rate of the per-surfel mask logits."""
+    rotation: float = 2e-4
+    """Adam learning rate of the real (rotation) part of each part's dual quaternion."""
+    translation: float = 2e-4
+    """Adam learning rate of the dual (translation) part, relative to the object's bounding diagonal."""
+
+
+@dataclass(frozen=True)
+class AppearanceSettings:
+    """Training of the canonical surfels' colours and opacities during EM."""
+
+    train: bool = False
+    """Also refine surfel colours/opacities during EM (the seed keeps training the Gaussians)."""
+    opacity_reset_every: int = 3000
+    """Opacity reset interval while ``train`` (0 = never); parts with fewer surfels than
+    ``opacity_reset_min_surfels`` are skipped."""
+    opacity_reset_min_surfels: int = 2000
+    """Parts with fewer surfels keep their opacity at a reset (the seed: 2000)."""
+
+
+@dataclass(frozen=True)
+class RegionSettings:
+    """Region proposals and the seed's region aggregation (gear.em.regions)."""
+
+    weight: float = 0.1
+    """λ_SAM: weight of CE(M, F), the region-aggregation loss (the seed: 0.1)."""
+    prismatic_vote_boost: float = 4.0
+    """γ: region votes for prismatic parts are multiplied by this (the seed: 4)."""
+    sam_checkpoint: str = ""
+    """Path to a SAM checkpoint: enables SAM automatic regions when the ``sam`` extra is installed."""
+    use_scene: bool = True
+    """Use region maps shipped with the capture when present."""
+
+
+@dataclass(frozen=True)
+class KnnSettings:
+    """The KNN mask-consistency loss of the E-step."""
+
+    weight: float = 0.1
+    """λ_KNN: weight of the KNN mask-consistency loss (the seed: 0.1)."""
+    neighbors: int = 3
+    """Neighbours per surfel in the KNN loss (the seed: 3)."""
+
+
+@dataclass(frozen=True)
+class ICPSettings:
+    """Point-to-plane ICP against the back-projected depth (a CPU shortcut of the M-step, and the fits of
+    the selection passes)."""
+
+    warm_start: bool = True
+    """Warm-start every M-step by point-to-plane ICP of each part's surfels against the other state's
+    back-projected depth (a CPU shortcut; the render-loss M-step still runs after it)."""
+    from_depth: bool = True
+    """ICP source = the canonical state's observed depth points, labelled by their nearest surfel
+    (else the surfel centres)."""
+    max_points: int = 40000
+    """At most this many ICP source points (evenly strided)."""
+    radii: tuple[float, ...] = (0.08, 0.04, 0.02, 0.01, 0.005, 0.003)
+    """ICP correspondence radii, relative to the object's bounding diagonal, coarse to fine."""
+    degenerate: float = 0.0
+    """ICP directions whose information (Hessian eigenvalue) is below this fraction of the strongest keep
+    their current value (full rigid ICP)."""
+    degenerate_prismatic: float = 0.02
+    """The same for translation-only ICP of prismatic parts: a flush drawer front barely constrains
+    sliding in its own plane, so those directions stay at the coarse init's motion."""
+    iters: int = 15
+    """ICP iterations per radius."""
+    cloud_voxel: float = 0.002
+    """Voxel of the fused depth cloud, relative to the bounding diagonal."""
+
+
+@dataclass(frozen=True)
+class GeometricSettings:
+    """The geometric warm start of every E-step (gear.em.estep.geometric_relabel)."""
+
+    enabled: bool = True
+    """Warm-start every E-step's logits with the geometric evidence (each surfel's distance to the other
+    state's depth under each part's motion); the render-loss E-step still runs after it."""
+    margin: float = 0.004
+    """A surfel is re-labelled only when one part explains it better by this much (relative to the
+    bounding diagonal) and lies within ``radius`` of the observed depth."""
+    radius: float = 0.01
+    """Distance (relative to the bounding diagonal) within which a moved surfel counts as observed."""
+
+
+@dataclass(frozen=True)
+class ConnectivitySettings:
+    """One rigid part is one connected body (gear.em.estep.connected_cleanup; also the touch test of
+    gear.em.merge)."""
+
+    enabled: bool = True
+    """After each E-step keep each movable part's largest connected piece of surfels (a rigid part is
+    one body); stray pieces go to the part their neighbours belong to."""
+    radius: float = 3.0
+    """Neighbour radius of that connectivity, in multiples of the median surfel spacing."""
+
+
+@dataclass(frozen=True)
+class AxisSnapSettings:
+    """Joint axes aligned with the static body's frame where the data agree (gear.em.snap)."""
+
+    angle_deg: float = 15.0
+    """After selection, a joint axis within this angle of the static body's frame (its plane normals and
+    edges) is re-fitted with the axis fixed to that direction and kept if the data agree (0 = off; see
+    gear.em.snap). Wide on purpose: a direction the depth does not constrain (a flush drawer's sideways
+    slide, kept at the coarse init's guess) takes the frame; one it does constrain must fit as well."""
+    rmse_tol: float = 0.25
+    """... the aligned joint's point-to-plane RMS over the points both fits match may be worse by this
+    fraction (a free fit also fits the noise: on washer the true, aligned axis has a 5% higher RMS; an
+    axis 0.5° off the frame raises it several-fold) ..."""
+    min_common: float = 0.5
+    """... when those common points are at least this share of the free fit's matched points (else the
+    aligned joint must match at least as many points, with an RMS within the same tolerance) ..."""
+    loss_tol: float = 0.05
+    """... and its held-out render loss by this fraction. The held-out loss also carries the surfaces one
+    state never saw (box_flip's lid top is seen only when closed): there the aligned joint fits the depth
+    10x better (RMS) and is 0.03° from the truth instead of 0.15°, yet renders 2.8% worse."""
+
+
+@dataclass(frozen=True)
+class MergeSettings:
+    """Two movable parts that touch and move alike are one part (gear.em.merge)."""
+
+    tol: float = 0.01
+    """After every M-step, two movable parts whose motions differ by less than this (RMS over their
+    surfels, relative to the bounding diagonal) and whose surfels touch are merged into one: two states
+    cannot tell them apart (0 = never merge)."""
+    rmse_tol: float = 0.25
+    """... or when the bigger part's motion puts the smaller one's observed depth on the other state's
+    depth with an RMS at most this fraction worse than its own motion does ..."""
+    min_common: float = 0.5
+    """... over common matched points that are at least this share of its own motion's matches (a
+    symmetric piece spun by ICP to another motion that fits as well)."""
+
+
+@dataclass(frozen=True)
+class FreeSpaceSettings:
+    """The free-space relabel of the selected iterate (gear.em.relabel)."""
+
+    enabled: bool = True
+    """On the selected iterate, a surfel that its part's motion puts in space the other state's cameras
+    see through moves to the nearest part whose motion does not (gear.em.relabel; motions unchanged)."""
+    views: int = 2
+    """... seen through by at least this many views of the other state ..."""
+    margin: float = 0.01
+    """... by a depth margin of this fraction of the bounding diagonal."""
+
+
+@dataclass(frozen=True)
+class PruneSettings:
+    """Movable parts that nothing supports are dropped after selection (their surfels become static)."""
+
+    min_support: float = 0.002
+    """A movable part of the selected iterate whose motion puts fewer than this share of all canonical
+    depth points on the other state's observed surface is dropped (its surfels become static): a
+    78-surfel sliver of table_drawers matched 0.03% of them, its smallest real drawer 1.2%."""
+    min_surfels: int = 30
+    """A movable part left with fewer canonical surfels is dropped (recorded as a degradation)."""
 
 
 @dataclass(frozen=True)
@@ -23,112 +195,37 @@ class EMSettings:
     """Which step the 'em' alternation starts with ('M' lets the first E-step see ICP-refined motions)."""
     prismatic_threshold_deg: float = 10.0
     """Rotation below this angle at ``classify_at`` -> prismatic (rotation fixed to identity)."""
-    prismatic_vote_boost: float = 4.0
-    """γ: region votes for prismatic parts are multiplied by this (the seed: 4)."""
-    lambda_sam: float = 0.1
-    """Weight of CE(M, F), the region-aggregation loss (the seed: 0.1)."""
-    lambda_knn: float = 0.1
-    """Weight of the KNN mask-consistency loss (the seed: 0.1)."""
-    knn_neighbors: int = 3
-    """Neighbours per surfel in the KNN loss (the seed: 3)."""
-    lr_mask: float = 0.05
-    """Adam learning rate of the per-surfel mask logits."""
-    lr_rotation: float = 2e-4
-    """Adam learning rate of the real (rotation) part of each part's dual quaternion."""
-    lr_translation: float = 2e-4
-    """Adam learning rate of the dual (translation) part, relative to the object's bounding diagonal."""
-    train_surfels: bool = False
-    """Also refine surfel colours/opacities during EM (the seed keeps training the Gaussians)."""
-    opacity_reset_every: int = 3000
-    """Opacity reset interval while ``train_surfels`` (0 = never); parts with fewer surfels than
-    ``opacity_reset_min_surfels`` are skipped."""
-    opacity_reset_min_surfels: int = 2000
-    """Parts with fewer surfels keep their opacity at a reset (the seed: 2000)."""
     resolution_scale: float = 1.0
     """Images are rendered at this fraction of the capture resolution (final stage of coarse-to-fine)."""
     coarse_to_fine: tuple[float, ...] = ()
     """Earlier resolution fractions, used for equal shares of the iterations before ``resolution_scale``."""
-    icp_warm_start: bool = True
-    """Warm-start every M-step by point-to-plane ICP of each part's surfels against the other state's
-    back-projected depth (a CPU shortcut; the render-loss M-step still runs after it)."""
-    icp_from_depth: bool = True
-    """ICP source = the canonical state's observed depth points, labelled by their nearest surfel
-    (else the surfel centres)."""
-    icp_max_points: int = 40000
-    """At most this many ICP source points (evenly strided)."""
-    connected_parts: bool = True
-    """After each E-step keep each movable part's largest connected piece of surfels (a rigid part is
-    one body); stray pieces go to the part their neighbours belong to."""
-    connect_radius: float = 3.0
-    """Neighbour radius of that connectivity, in multiples of the median surfel spacing."""
-    icp_radii: tuple[float, ...] = (0.08, 0.04, 0.02, 0.01, 0.005, 0.003)
-    """ICP correspondence radii, relative to the object's bounding diagonal, coarse to fine."""
-    icp_degenerate: float = 0.0
-    """ICP directions whose information (Hessian eigenvalue) is below this fraction of the strongest keep
-    their current value (full rigid ICP)."""
-    icp_degenerate_prismatic: float = 0.02
-    """The same for translation-only ICP of prismatic parts: a flush drawer front barely constrains
-    sliding in its own plane, so those directions stay at the coarse init's motion."""
-    icp_iters: int = 15
-    """ICP iterations per radius."""
-    cloud_voxel: float = 0.002
-    """Voxel of the fused depth cloud, relative to the bounding diagonal."""
-    geometric_estep: bool = True
-    """Warm-start every E-step's logits with the geometric evidence (each surfel's distance to the other
-    state's depth under each part's motion); the render-loss E-step still runs after it."""
-    geometric_margin: float = 0.004
-    """A surfel is re-labelled only when one part explains it better by this much (relative to the
-    bounding diagonal) and lies within ``geometric_radius`` of the observed depth."""
-    geometric_radius: float = 0.01
-    """Distance (relative to the bounding diagonal) within which a moved surfel counts as observed."""
     logit_init: float = 4.0
     """Magnitude of the initial logit of a surfel's labelled part."""
     select_after_estep: bool = True
     """Also evaluate the held-out loss (a selection checkpoint) after every E-step, not only M-steps."""
     test_views: int = 0
     """Held-out views per state used for model selection (0 = all)."""
-    axis_snap_deg: float = 15.0
-    """After selection, a joint axis within this angle of the static body's frame (its plane normals and
-    edges) is re-fitted with the axis fixed to that direction and kept if the data agree (0 = off; see
-    gear.em.snap). Wide on purpose: a direction the depth does not constrain (a flush drawer's sideways
-    slide, kept at the coarse init's guess) takes the frame; one it does constrain must fit as well."""
-    axis_snap_rmse_tol: float = 0.25
-    """... the aligned joint's point-to-plane RMS over the points both fits match may be worse by this
-    fraction (a free fit also fits the noise: on washer the true, aligned axis has a 5% higher RMS; an
-    axis 0.5° off the frame raises it several-fold) ..."""
-    axis_snap_min_common: float = 0.5
-    """... when those common points are at least this share of the free fit's matched points (else the
-    aligned joint must match at least as many points, with an RMS within the same tolerance) ..."""
-    axis_snap_loss_tol: float = 0.05
-    """... and its held-out render loss by this fraction. The held-out loss also carries the surfaces one
-    state never saw (box_flip's lid top is seen only when closed): there the aligned joint fits the depth
-    10x better (RMS) and is 0.03° from the truth instead of 0.15°, yet renders 2.8% worse."""
-    merge_tol: float = 0.01
-    """After every M-step, two movable parts whose motions differ by less than this (RMS over their
-    surfels, relative to the bounding diagonal) and whose surfels touch are merged into one: two states
-    cannot tell them apart (0 = never merge)."""
-    merge_rmse_tol: float = 0.25
-    """... or when the bigger part's motion puts the smaller one's observed depth on the other state's
-    depth with an RMS at most this fraction worse than its own motion does ..."""
-    merge_min_common: float = 0.5
-    """... over common matched points that are at least this share of its own motion's matches (a
-    symmetric piece spun by ICP to another motion that fits as well)."""
-    free_space_relabel: bool = True
-    """On the selected iterate, a surfel that its part's motion puts in space the other state's cameras
-    see through moves to the nearest part whose motion does not (gear.em.relabel; motions unchanged)."""
-    free_space_views: int = 2
-    """... seen through by at least this many views of the other state ..."""
-    free_space_margin: float = 0.01
-    """... by a depth margin of this fraction of the bounding diagonal."""
-    min_part_support: float = 0.002
-    """A movable part of the selected iterate whose motion puts fewer than this share of all canonical
-    depth points on the other state's observed surface is dropped (its surfels become static): a
-    78-surfel sliver of table_drawers matched 0.03% of them, its smallest real drawer 1.2%."""
-    min_part_surfels: int = 30
-    """A movable part left with fewer canonical surfels is dropped (recorded as a degradation)."""
-    sam_checkpoint: str = ""
-    """Path to a SAM checkpoint: enables SAM automatic regions when the ``sam`` extra is installed."""
-    use_scene_regions: bool = True
-    """Use region maps shipped with the capture when present."""
     seed: int = 0
     """Random seed (view order, initialisation)."""
+    lr: LearningRates = field(default_factory=LearningRates)
+    """Adam learning rates (``[em.lr]``)."""
+    appearance: AppearanceSettings = field(default_factory=AppearanceSettings)
+    """Surfel colour / opacity training and the opacity reset (``[em.appearance]``)."""
+    regions: RegionSettings = field(default_factory=RegionSettings)
+    """Region proposals and the region-aggregation loss (``[em.regions]``)."""
+    knn: KnnSettings = field(default_factory=KnnSettings)
+    """The KNN mask-consistency loss (``[em.knn]``)."""
+    icp: ICPSettings = field(default_factory=ICPSettings)
+    """ICP against the back-projected depth (``[em.icp]``)."""
+    geometric: GeometricSettings = field(default_factory=GeometricSettings)
+    """The E-step's geometric warm start (``[em.geometric]``)."""
+    connectivity: ConnectivitySettings = field(default_factory=ConnectivitySettings)
+    """One part = one connected body (``[em.connectivity]``)."""
+    axis_snap: AxisSnapSettings = field(default_factory=AxisSnapSettings)
+    """Selection pass: joint axes aligned with the static frame (``[em.axis_snap]``)."""
+    merge: MergeSettings = field(default_factory=MergeSettings)
+    """Parts that touch and move alike are merged, during the EM and after the axis snap (``[em.merge]``)."""
+    free_space: FreeSpaceSettings = field(default_factory=FreeSpaceSettings)
+    """Selection pass: the free-space relabel (``[em.free_space]``)."""
+    prune: PruneSettings = field(default_factory=PruneSettings)
+    """Selection passes: unsupported and too small movable parts are dropped (``[em.prune]``)."""

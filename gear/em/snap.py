@@ -5,7 +5,7 @@ plane, a round door turns freely about its own normal. ICP and the render loss l
 drift by tenths of a degree. Articulated furniture and appliances are built on the planes of their
 body, so a hinge or a slide is nearly always parallel to a face normal or an edge of the static body.
 
-Each estimated joint axis within ``axis_snap_deg`` of such a direction is fitted again with the axis
+Each estimated joint axis within ``axis_snap.angle_deg`` of such a direction is fitted again with the axis
 fixed to it (revolute: angle and pivot free; prismatic: distance free), by the same trimmed
 point-to-plane ICP against the other state's depth. The aligned joint replaces the free one only if
 it fits that depth as well (RMS) and the held-out views as well (render loss). A joint that is really
@@ -19,6 +19,7 @@ import logging
 import numpy as np
 
 from gear.em.icp import DepthCloud, correspondences, match_radius, matched_residuals
+from gear.em.settings import EMSettings
 from gear.maths import JointFit, joint_from_transform
 
 log = logging.getLogger(__name__)
@@ -34,7 +35,7 @@ def static_frame(points: np.ndarray, spacing: float, normals: np.ndarray | None 
     The frame is then fitted to all perpendicular faces at once (``orthogonal_triad``). Returns
     (directions [M, 3]: the triad's axes, the plane normals, then the edge directions (cross products)
     of nearly perpendicular pairs, without repeats; plane records)."""
-    import open3d as o3d
+    import open3d as o3d  # slow: ~2 s import, only the plane RANSAC of the axis snap needs it
 
     if len(points) < 100:
         return np.zeros((0, 3)), []
@@ -186,20 +187,20 @@ def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: Join
 
 
 def snap_joints(src: np.ndarray, src_n: np.ndarray, src_l: np.ndarray, transforms: np.ndarray, types: tuple,
-                cloud: DepthCloud, scale: float, s, heldout) -> tuple[np.ndarray, dict]:
+                cloud: DepthCloud, scale: float, s: EMSettings, heldout) -> tuple[np.ndarray, dict]:
     """Align each movable part's joint axis with the static frame where the data agree.
 
     src / src_n / src_l: the canonical state's depth points [N, 3], normals [N, 3] and part labels [N]
     (label 0 = static gives the frame); transforms [K+1, 4, 4] the chosen motions (canonical -> other);
     types the joint type per part; ``heldout`` maps [K+1, 4, 4] motions to the held-out render loss.
-    ``s`` is the EMSettings (axis_snap_*, icp_radii, icp_iters, prismatic_threshold_deg).
+    ``s`` is the EMSettings (axis_snap, icp.radii, icp.iters, prismatic_threshold_deg).
     Returns (transforms, record)."""
     dirs, planes = static_frame(src[src_l == 0], cloud.spacing, src_n[src_l == 0])
     rec: dict = {"frame_planes": planes, "frame_directions": len(dirs), "parts": []}
     out = np.array(transforms, dtype=np.float64)
     loss = heldout(out)
     rec["heldout_loss_before"] = loss
-    radius = match_radius(cloud, min(s.icp_radii), scale)
+    radius = match_radius(cloud, min(s.icp.radii), scale)
     for k in range(1, len(out)):
         sel = src_l == k
         if types[k] is None or sel.sum() < 10:
@@ -208,23 +209,26 @@ def snap_joints(src: np.ndarray, src_n: np.ndarray, src_l: np.ndarray, transform
         d, ang = nearest_direction(est.axis, dirs)
         entry = {"part": k, "type": est.type, "angle_to_frame_deg": round(ang, 4), "accepted": False}
         rec["parts"].append(entry)
-        if d is None or ang > s.axis_snap_deg or ang < 1e-6:
+        if d is None or ang > s.axis_snap.angle_deg or ang < 1e-6:
             entry["reason"] = "no frame direction within the snap angle" if ang > 1e-6 else "already aligned"
+            log.info("axis snap part %d (%s): %.3f° from the frame, kept (%s)", k, est.type, ang, entry["reason"])
             continue
-        snapped = fit_on_axis(src[sel], src_n[sel], cloud, est, d, scale, s.icp_radii, s.icp_iters)
+        snapped = fit_on_axis(src[sel], src_n[sel], cloud, est, d, scale, s.icp.radii, s.icp.iters)
         T_snap = snapped.transform()
         fit = compare_fits(src[sel], src_n[sel], cloud, out[k], T_snap, radius)
         trial = out.copy()
         trial[k] = T_snap
         loss_snap = heldout(trial)
         entry.update({**fit, "heldout_free": loss, "heldout_aligned": loss_snap})
-        ok = (fits_as_well(fit, s.axis_snap_rmse_tol, s.axis_snap_min_common)
-              and loss_snap <= loss * (1.0 + s.axis_snap_loss_tol))
+        ok = (fits_as_well(fit, s.axis_snap.rmse_tol, s.axis_snap.min_common)
+              and loss_snap <= loss * (1.0 + s.axis_snap.loss_tol))
         if ok:
             out, loss = trial, loss_snap
             entry["accepted"] = True
         else:
             entry["reason"] = "the aligned joint fits the depth or the held-out views worse"
-        log.info("axis snap part %d: %s", k, entry)
+        log.info("axis snap part %d (%s): %.3f° from the frame, %s", k, est.type, ang,
+                 "aligned" if ok else "kept: the aligned joint fits worse")
+        log.debug("axis snap part %d: %s", k, entry)
     rec["heldout_loss_after"] = loss
     return out, rec

@@ -5,6 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 
 @dataclass(frozen=True)
@@ -49,8 +50,6 @@ def voxel_lookup(keys: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
 
 def min_distance(a: np.ndarray, b: np.ndarray) -> float:
     """Smallest distance between point sets ``a`` [N, 3] and ``b`` [M, 3]."""
-    from scipy.spatial import cKDTree
-
     if len(a) == 0 or len(b) == 0:
         return float("inf")
     return float(cKDTree(b).query(a, k=1)[0].min())

@@ -3,25 +3,30 @@
 Seed: voxelize both states in one grid, static = D(V0 ∩ V1), dynamic = V_s minus static, connected
 components, the K largest as parts, transforms by a registration maximizing voxel overlap, planar
 parts (PCA aspect > 3) rotate about the intersection line of their planes in the two states.
-Beyond the seed (see gear.init.scoring): K is estimated when not given, one component holding
+Beyond the seed (see gear.init.selection): K is estimated when not given, one component holding
 several rigid motions is split (flush drawers), and 180° rotations compete with translations on
-equal terms (both are in the exhaustive rotation × translation search and are scored with free space,
-normals and shading-invariant colours), so a half-turn is not mistaken for a slide. The search
-weights are colour-gated per cluster (gear.init.colour), and a part must cover some of the other
-state's dynamic voxels (see gear.init.scoring).
+equal terms (both are in the exhaustive rotation × translation search, gear.init.hypotheses, and are
+scored with free space, normals and shading-invariant colours, gear.init.scoring), so a half-turn is
+not mistaken for a slide. The search weights are colour-gated per cluster (gear.init.colour), and a
+part must cover some of the other state's dynamic voxels (see gear.init.selection).
+
+Module order (imports run one way): settings, voxels -> clusters, planes, registration, colour ->
+scoring -> hypotheses -> selection -> coarse.
 """
 from __future__ import annotations
 
-import dataclasses
 import logging
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
+from gear.init import colour, registration, scoring, voxels
 from gear.init import hypotheses as hyp
-from gear.init import colour, planes, registration, scoring, voxels
 from gear.init.clusters import components
+from gear.init.scoring import ClusterPoints
+from gear.init.selection import DynamicCluster, Selection, select_with_splits
 from gear.init.settings import InitSettings
 from gear.maths import joint_from_transform, robust_bounds
 
@@ -101,16 +106,18 @@ def _normals(cloud: Cloud, radius: float) -> np.ndarray:
     if cloud.normals is not None:
         n = cloud.normals
         return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    import open3d as o3d
+    import open3d as o3d  # slow: 1-2 s import, only states given without normals need it
 
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(cloud.points)))
     pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=30))
     return np.asarray(pc.normals)
 
 
-def _other_state(cloud: Cloud, normals, grid, dyn, both, free, bounds) -> scoring.OtherState:
-    """Representatives of the other state on a half-voxel grid over ``bounds``, with a nearest-point
-    lookup (distance transform)."""
+def _other_state(cloud: Cloud, normals: np.ndarray, grid: voxels.VoxelGrid, dyn: np.ndarray, both: np.ndarray,
+                 free: np.ndarray, bounds: np.ndarray) -> scoring.OtherState:
+    """Representatives of the other state on a half-voxel grid over ``bounds`` [2, 3], with a nearest-point
+    lookup (distance transform); ``dyn`` / ``both`` / ``free`` [X, Y, Z] its dynamic voxels, the voxels
+    occupied in both states and its free space."""
     lo = bounds[0] - 2.0 * grid.size
     shape = tuple(int(n) for n in np.ceil((bounds[1] - bounds[0] + 4.0 * grid.size) / (grid.size / 2.0)))
     fine = voxels.VoxelGrid(lo, grid.size / 2.0, shape)  # type: ignore[arg-type]
@@ -154,12 +161,12 @@ def coarse_init(points0, points1, num_parts: int | None = None, settings: InitSe
     """
     s = settings
     clouds = [as_cloud(points0, normals0, colors0), as_cloud(points1, normals1, colors1)]
-    b = robust_bounds(np.concatenate([c.points for c in clouds]), s.bounds_trim)  # [2, 3]
+    b = robust_bounds(np.concatenate([c.points for c in clouds]), s.grid.bounds_trim)  # [2, 3]
     diag = float(np.linalg.norm(b[1] - b[0]))
-    v = s.voxel_frac * diag
-    grid = voxels.make_grid([c.points for c in clouds], v, s.pad_frac, s.bounds_trim)
+    v = s.grid.voxel_frac * diag
+    grid = voxels.make_grid([c.points for c in clouds], v, s.grid.pad_frac, s.grid.bounds_trim)
     occ = [voxels.occupancy(grid, c.points) for c in clouds]
-    static, dyn0, dyn1 = voxels.dynamic_sets(occ[0], occ[1], s.dilation)
+    static, dyn0, dyn1 = voxels.dynamic_sets(occ[0], occ[1], s.grid.dilation)
     dyn = [dyn0, dyn1]
     canon = 0 if dyn0.sum() >= dyn1.sum() else 1
     o = 1 - canon
@@ -173,41 +180,39 @@ def coarse_init(points0, points1, num_parts: int | None = None, settings: InitSe
     if kn is not None:
         kn = kn / np.maximum(np.linalg.norm(kn, axis=1, keepdims=True), 1e-12)
     ctx = _context(grid, occ, dyn[o], free, other, clouds[o], nrm[o], o, ev, s, clouds[canon].points)
-    lab_grid, clusters = components(dyn[canon], max(3, int(s.min_cluster_frac * len(keys))))
+    lab_grid, comps = components(dyn[canon], max(3, int(s.grid.min_cluster_frac * len(keys))))
     key_lab = lab_grid[keys[:, 0], keys[:, 1], keys[:, 2]]  # [M] component of each canonical voxel
     rng = np.random.default_rng(0)
-    evals, ident, centers, rows, fulls, raws = [], [], [], [], [], []
-    for ci, cl in enumerate(clusters):
+    hyps, clusters = [], []
+    for ci, cl in enumerate(comps):
         r = np.flatnonzero(key_lab == cl.id)
-        full = (cent[r], None if kn is None else kn[r], None if kc is None else kc[r])
-        raw = clouds[canon].points[np.isin(inverse, r)]
-        if len(raw) > s.icp_points:
-            raw = raw[rng.choice(len(raw), s.icp_points, replace=False)]
-        ident.append(scoring.evaluate(np.eye(4), *full, other, grid, s)[0])
-        if np.mean(ident[-1] >= s.cost_violating) >= 0.5 * s.min_moved_frac:  # else hidden, not moved
-            evals += hyp.hypotheses(ctx, ci, full, full, raw)
-        centers.append(cent[r])
-        rows.append(r)
-        fulls.append(full)
-        raws.append(raw)
-    sel = _select(ctx, evals, ident, centers, fulls, clouds[canon].points, inverse, rows, num_parts, ev)
-    parts, vlabels, decisions = sel
-    ev["clusters"] = [dict(id=cl.id, voxels=len(r), size_frac=round(float(cl.size_frac), 4),
-                           identity_violating=round(float(np.mean(i >= s.cost_violating)), 3))
-                      for cl, r, i in zip(clusters, rows, ident)]
-    ev["decisions"] = decisions
-    ev["num_parts_estimated"] = len(parts) if num_parts is None else None
-    return _assemble(canon, inverse, rows, vlabels, parts, centers, v, ev, s)
+        full = ClusterPoints(cent[r], None if kn is None else kn[r], None if kc is None else kc[r])
+        raw = clouds[canon].points[np.isin(inverse, r)]  # [R, 3] input points for ICP
+        if len(raw) > s.icp.points:
+            raw = raw[rng.choice(len(raw), s.icp.points, replace=False)]
+        ident = scoring.evaluate(np.eye(4), full, other, grid, s.support, s.costs)[0]
+        if np.mean(ident >= s.costs.violating) >= 0.5 * s.accept.min_moved_frac:  # else hidden, not moved
+            hyps += hyp.hypotheses(ctx, ci, full, full, raw)
+        clusters.append(DynamicCluster(r, full, ident))
+    sel = select_with_splits(ctx, hyps, clusters, clouds[canon].points, inverse, num_parts, ev["degraded"])
+    ev["clusters"] = [dict(id=cl.id, voxels=len(c.rows), size_frac=round(float(cl.size_frac), 4),
+                           identity_violating=round(float(np.mean(c.identity >= s.costs.violating)), 3))
+                      for cl, c in zip(comps, clusters)]
+    ev["decisions"] = sel.decisions
+    ev["num_parts_estimated"] = len(sel.parts) if num_parts is None else None
+    return _assemble(canon, inverse, clusters, sel, v, ev, s)
 
 
-def _free(grid, occ_o, views_o, bounds, ev, s: InitSettings) -> np.ndarray:
-    """Free space of the other state (from its views, else approximated; recorded)."""
-    v = grid.size
+def _free(grid: voxels.VoxelGrid, occ_o: np.ndarray, views_o, bounds: np.ndarray, ev: dict,
+          s: InitSettings) -> np.ndarray:
+    """[X, Y, Z] bool free space of the other state (from its views ``views_o``, else approximated from its
+    occupancy ``occ_o``; recorded in ``ev``)."""
+    v, fs = grid.size, s.free_space
     if views_o is not None:
-        free = voxels.free_space(grid, views_o, s.free_margin * v, s.free_min_views, bounds)
+        free = voxels.free_space(grid, views_o, fs.margin * v, fs.min_views, bounds)
         free &= ~occ_o
-        if s.free_erosion > 0:  # voxels touching non-free space may hold an unobserved surface
-            free = ndimage.binary_erosion(free, structure=voxels.ball(1), iterations=s.free_erosion, border_value=1)
+        if fs.erosion > 0:  # voxels touching non-free space may hold an unobserved surface
+            free = ndimage.binary_erosion(free, structure=voxels.ball(1), iterations=fs.erosion, border_value=1)
     else:
         msg = "no views of the other state: free space approximated as 'farther than 2 voxels from its points'"
         log.warning(msg)
@@ -217,99 +222,67 @@ def _free(grid, occ_o, views_o, bounds, ev, s: InitSettings) -> np.ndarray:
     return free
 
 
-def _context(grid, occ, dyn_o, free, other, cloud_o, nrm_o, o, ev, s: InitSettings, pts_static) -> hyp.SearchContext:
-    cg = hyp.coarse_grid(grid, s.search_factor)
-    fine_w = hyp.overlap_weights(occ[o], dyn_o, occ[0] & occ[1], free, s)  # [X, Y, Z]
-    w = ndimage.gaussian_filter(hyp.pool(fine_w, cg, s.search_factor), sigma=s.weight_blur)  # aliasing-tolerant
-    support = None
-    if cloud_o.colors is not None and s.color_angle_deg is not None:
-        keys, _, (col,), _ = voxels.voxel_downsample(grid, cloud_o.points, cloud_o.colors)
-        free_w = np.where(occ[o], 0.0, fine_w)
-        clash = 0.0 if s.cost_clash is None else s.cost_neutral - s.cost_clash
-        support = colour.ColourSupport(keys, fine_w[keys[:, 0], keys[:, 1], keys[:, 2]], colour.unit(col), clash,
-                                       ndimage.gaussian_filter(hyp.pool(free_w, cg, s.search_factor),
-                                                               sigma=s.weight_blur))
-    pts_o = cloud_o.points
-    st_pts = grid.origin + (np.argwhere(occ[0] & occ[1]) + 0.5) * grid.size
+def _colour_support(grid: voxels.VoxelGrid, cg: voxels.VoxelGrid, occ_o: np.ndarray, fine_w: np.ndarray,
+                    cloud_o: Cloud, s: InitSettings) -> colour.ColourSupport | None:
+    """The other state's colour-gated search support (None without colours or without the colour test);
+    ``fine_w`` [X, Y, Z] the overlap weights."""
+    if cloud_o.colors is None or s.support.color_angle_deg is None:
+        return None
+    keys, _, (col,), _ = voxels.voxel_downsample(grid, cloud_o.points, cloud_o.colors)
+    free_w = np.where(occ_o, 0.0, fine_w)
+    clash = 0.0 if s.costs.clash is None else s.costs.neutral - s.costs.clash
+    return colour.ColourSupport(keys, fine_w[keys[:, 0], keys[:, 1], keys[:, 2]], colour.unit(col), clash,
+                                ndimage.gaussian_filter(voxels.pool(free_w, cg, s.search.factor),
+                                                        sigma=s.search.weight_blur))
+
+
+def _context(grid: voxels.VoxelGrid, occ: list[np.ndarray], dyn_o: np.ndarray, free: np.ndarray,
+             other: scoring.OtherState, cloud_o: Cloud, nrm_o: np.ndarray, o: int, ev: dict, s: InitSettings,
+             pts_static: np.ndarray) -> hyp.SearchContext:
+    """What the motion search needs: coarse weights, rotations, ICP target, hinge prior, static tree.
+
+    ``occ`` the two states' occupancy, ``o`` the other state's index, ``pts_static`` [N, 3] the canonical
+    points (those in voxels occupied in both states make the static body of the sweep check)."""
+    cg = voxels.coarse_grid(grid, s.search.factor)
+    both_occ = occ[0] & occ[1]  # [X, Y, Z]
+    fine_w = hyp.overlap_weights(occ[o], dyn_o, both_occ, free, s.costs)  # [X, Y, Z]
+    # [X', Y', Z'] blurred: aliasing-tolerant
+    w = ndimage.gaussian_filter(voxels.pool(fine_w, cg, s.search.factor), sigma=s.search.weight_blur)
+    support = _colour_support(grid, cg, occ[o], fine_w, cloud_o, s)
+    st_pts = grid.origin + (np.argwhere(both_occ) + 0.5) * grid.size
     axes = _search_axes(st_pts)
     ev["search_axes"] = [np.round(a, 4).tolist() for a in axes]
-    target = registration.target_cloud(pts_o, nrm_o, 2.0 * grid.size).voxel_down_sample(grid.size)
-    from scipy.spatial import cKDTree
-
+    target = registration.target_cloud(cloud_o.points, nrm_o, 2.0 * grid.size).voxel_down_sample(grid.size)
     st_idx = grid.index(pts_static)
     ok = grid.inside(st_idx)
     both = np.zeros(len(pts_static), dtype=bool)
-    both[ok] = (occ[0] & occ[1])[st_idx[ok, 0], st_idx[ok, 1], st_idx[ok, 2]]
+    both[ok] = both_occ[st_idx[ok, 0], st_idx[ok, 1], st_idx[ok, 2]]
     tree = cKDTree(pts_static[both]) if both.sum() >= 10 else None
-    return hyp.SearchContext(grid, cg, w, registration.rotation_set(axes, s.rotation_step_deg), other, target,
-                             hyp.near_object(occ[0] | occ[1], s.hinge_max_dist), s, tree, axes, support)
+    return hyp.SearchContext(grid, cg, w, registration.rotation_set(axes, s.search.rotation_step_deg), other, target,
+                             hyp.near_object(occ[0] | occ[1], s.search.hinge_max_dist), s, tree, axes, support)
 
 
-def _select(ctx, evals, ident, centers, fulls, canon_pts, inverse, rows, num_parts, ev):
-    """Greedy part selection, re-searching motions on the residual of explained clusters (flush parts)."""
-    s = ctx.settings
-    for rnd in range(s.split_rounds + 1):
-        parts, vlabels, decisions, cur = scoring.select_parts(evals, ident, centers, ctx.grid, s, max_parts=num_parts)
-        if rnd == s.split_rounds:
-            break
-        new = []
-        for ci, (lab, c) in enumerate(zip(vlabels, cur)):
-            if not lab.any():
-                continue
-            # moved voxels no accepted motion lands on observed surface (still violating, or only hidden:
-            # e.g. a second door on the same hinge side, over-rotated into the body by the first's motion)
-            resid = (c > s.cost_supported) & (ident[ci] >= s.cost_violating)
-            n_min = max(s.min_part_voxels, s.split_min_frac * len(lab))
-            if resid.sum() < n_min:
-                continue
-            far = _away_from_support(centers[ci], resid, c <= s.cost_supported, s.split_clearance * ctx.grid.size)
-            if far.sum() >= n_min:  # the unsupported far side of an explained part is not a new part
-                resid = far
-            sub = tuple(None if a is None else a[resid] for a in fulls[ci])
-            raw = canon_pts[np.isin(inverse, rows[ci][resid])]
-            new += [dataclasses.replace(e, source=e.source + f"+split{rnd + 1}")
-                    for e in hyp.hypotheses(ctx, ci, sub, fulls[ci], raw[: s.icp_points])]
-        if not new:
-            break
-        evals = evals + new
-    if num_parts is not None and len(parts) < num_parts:
-        msg = f"only {len(parts)} of the requested {num_parts} parts pass the thresholds; relaxed them 4x"
-        log.warning(msg)
-        ev["degraded"].append(msg)
-        parts, vlabels, decisions, _ = scoring.select_parts(evals, ident, centers, ctx.grid, s, relax=0.25,
-                                                            max_parts=num_parts)
-    return parts, vlabels, decisions
-
-
-def _away_from_support(pts: np.ndarray, resid: np.ndarray, supported: np.ndarray, dist: float) -> np.ndarray:
-    """[n] bool: residual voxels farther than ``dist`` from every supported voxel of the cluster."""
-    if not supported.any() or dist <= 0:
-        return resid
-    from scipy.spatial import cKDTree
-
-    out = resid.copy()
-    out[resid] = cKDTree(pts[supported]).query(pts[resid], k=1)[0] > dist
-    return out
-
-
-def _assemble(canon, inverse, rows, vlabels, parts, centers, v, ev, s: InitSettings) -> CoarseInit:
+def _assemble(canon: int, inverse: np.ndarray, clusters: list[DynamicCluster], sel: Selection, v: float, ev: dict,
+              s: InitSettings) -> CoarseInit:
+    """Per-point labels (``inverse`` [N] each canonical point's voxel row) and the joint reading of every
+    selected part."""
     key_part = np.zeros(int(inverse.max()) + 1 if len(inverse) else 0, dtype=np.int64)
-    for r, lab in zip(rows, vlabels):
-        key_part[r] = lab
+    for c, lab in zip(clusters, sel.labels):
+        key_part[c.rows] = lab
     labels = np.where(inverse >= 0, key_part[np.maximum(inverse, 0)], 0)
     Ts, types, axes, origins, amounts = [], [], [], [], []
-    for k, p in enumerate(parts, start=1):
-        mine = np.concatenate([c[lab == k] for c, lab in zip(centers, vlabels)])
-        g = joint_from_transform(p["T"], mine.mean(0), np.radians(s.prismatic_below_deg))
-        Ts.append(p["T"])
+    for k, p in enumerate(sel.parts, start=1):
+        mine = np.concatenate([c.voxels.points[lab == k] for c, lab in zip(clusters, sel.labels)])
+        g = joint_from_transform(p.T, mine.mean(0), np.radians(s.prismatic_below_deg))
+        Ts.append(p.T)
         types.append(g.type)
         axes.append(g.axis)
         origins.append(g.origin)
         amounts.append(g.amount)
-    ev["parts"] = [dict(type=t, amount=round(float(a), 4), gain=round(float(p["gain"]), 2), source=p["source"],
-                        clusters=[int(c) for c in p["clusters"]], voxels=int((labels == k).sum()))
-                   for k, (t, a, p) in enumerate(zip(types, amounts, parts), start=1)]
-    K = len(parts)
+    ev["parts"] = [dict(type=t, amount=round(float(a), 4), gain=round(float(p.gain), 2), source=p.source,
+                        clusters=[int(c) for c in p.clusters], voxels=int((labels == k).sum()))
+                   for k, (t, a, p) in enumerate(zip(types, amounts, sel.parts), start=1)]
+    K = len(sel.parts)
     return CoarseInit(canonical=canon, labels=labels, transforms=np.array(Ts).reshape(K, 4, 4),
                       joint_types=tuple(types), axes=np.array(axes).reshape(K, 3),
                       origins=np.array(origins).reshape(K, 3), amounts=np.array(amounts).reshape(K),

@@ -5,7 +5,7 @@ colour there has (nearly) the same RGB direction. The FFT search sees voxels onl
 it happily lands a drawer front on a closed door front or another drawer's slot, and the exact
 scorer then finds nothing to support. So each search gets weights whose support terms are kept
 only at other-state voxels whose colour direction is close to one of the searched points' colours.
-Shading scales a colour, its direction survives (see ``InitSettings.color_angle_deg``).
+Shading scales a colour, its direction survives (see ``SupportSettings.color_angle_deg``).
 """
 from __future__ import annotations
 
@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
+
+from gear.init.voxels import VoxelGrid, pool
 
 
 @dataclass(frozen=True)
@@ -51,13 +53,11 @@ def prototypes(dirs: np.ndarray, step: float, min_frac: float = 0.005) -> np.nda
     return unit(sums[keep])
 
 
-def gated_weights(support: ColourSupport, colours: np.ndarray, grid_shape, coarse, factor: int,
-                  angle_deg: float, blur: float) -> np.ndarray:
+def gated_weights(support: ColourSupport, colours: np.ndarray, grid_shape: tuple[int, int, int],
+                  coarse: VoxelGrid, factor: int, angle_deg: float, blur: float) -> np.ndarray:
     """[X', Y', Z'] coarse weights for searching points with RGB ``colours`` [N, 3]: the free-space
     term everywhere, support terms only where the other state's colour direction is within
     ``angle_deg`` (plus the prototype cell's half diagonal) of one of the points' colours."""
-    from gear.init.hypotheses import pool
-
     step = np.radians(angle_deg)
     protos = prototypes(unit(colours), step)
     if len(protos) == 0:

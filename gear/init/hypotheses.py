@@ -7,8 +7,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from gear.init import colour, planes, registration, scoring
+from gear.init.scoring import ClusterPoints, Hypothesis
+from gear.init.settings import CostSettings, InitSettings, SweepSettings
 from gear.init.voxels import VoxelGrid
 from gear.maths import joint_from_transform, rotation_about_line, rotation_angle
 
@@ -23,22 +26,32 @@ class SearchContext:
     """Coarse grid of the FFT search."""
     weights: np.ndarray = field(repr=False)
     """[X', Y', Z'] coarse overlap weights."""
-    rotations: list = field(repr=False)
-    """[3, 3] rotations searched."""
+    rotations: list[np.ndarray] = field(repr=False)
+    """[3, 3] rotations searched (the identity first)."""
     other: scoring.OtherState = field(repr=False)
     """The other state's observations."""
     target_pc: object = field(repr=False)
     """open3d PointCloud of the other state (ICP target)."""
     near_object: np.ndarray = field(repr=False)
     """[X, Y, Z] bool: fine voxels within the hinge distance of any observed point (either state)."""
-    settings: object = field(repr=False)
-    """gear.init.coarse.InitSettings."""
-    static_tree: object = field(default=None, repr=False)
-    """scipy cKDTree of the static body's points (voxels occupied in both states), for sweep checks."""
-    axes: list = field(default_factory=list, repr=False)
+    settings: InitSettings = field(repr=False)
+    """The coarse-init settings."""
+    static_tree: cKDTree | None = field(default=None, repr=False)
+    """Tree of the static body's points (voxels occupied in both states), for sweep checks."""
+    axes: list[np.ndarray] = field(default_factory=list, repr=False)
     """[3] candidate joint axis directions (world + the static body's principal axes)."""
-    colour_support: object = field(default=None, repr=False)
-    """gear.init.colour.ColourSupport when both states have colours (colour-gated search weights)."""
+    colour_support: colour.ColourSupport | None = field(default=None, repr=False)
+    """The other state's colour-gated support when both states have colours."""
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A motion proposed for a cluster before it is scored on the whole cluster."""
+
+    T: np.ndarray = field(repr=False)
+    """[4, 4] canonical -> other."""
+    source: str
+    """How it was found ('fft', 'plane', with polish steps: '+local', '+icp', '+axis', '+snap')."""
 
 
 def _degrees(T: np.ndarray) -> float:
@@ -46,31 +59,17 @@ def _degrees(T: np.ndarray) -> float:
     return float(np.degrees(rotation_angle(T)))
 
 
-def coarse_grid(grid: VoxelGrid, factor: int) -> VoxelGrid:
-    """Same origin, voxels ``factor`` times larger, FFT-friendly shape."""
-    from scipy.fft import next_fast_len
-
-    shape = tuple(int(next_fast_len(-(-n // factor), real=True)) for n in grid.shape)
-    return VoxelGrid(grid.origin, grid.size * factor, shape)  # type: ignore[arg-type]
-
-
-def pool(fine: np.ndarray, coarse: VoxelGrid, factor: int) -> np.ndarray:
-    """Block mean of a fine [X, Y, Z] array onto ``coarse`` (zero padded)."""
-    out = np.zeros(tuple(n * factor for n in coarse.shape), dtype=np.float64)
-    out[: fine.shape[0], : fine.shape[1], : fine.shape[2]] = fine
-    X, Y, Z = coarse.shape
-    return out.reshape(X, factor, Y, factor, Z, factor).mean(axis=(1, 3, 5))
-
-
-def overlap_weights(occ_o, dyn_o, both, free_o, s) -> np.ndarray:
-    """[X, Y, Z] fine weights: the per-voxel cost saving over 'neutral' (see gear.init.scoring);
+def overlap_weights(occ_o: np.ndarray, dyn_o: np.ndarray, both: np.ndarray, free_o: np.ndarray,
+                    costs: CostSettings) -> np.ndarray:
+    """[X, Y, Z] fine weights: the per-voxel cost saving over 'neutral' (see gear.init.scoring) of
+    landing in the other state's occupied ``occ_o`` / dynamic ``dyn_o`` / free ``free_o`` voxels;
     ``both`` [X, Y, Z]: voxels occupied in both states (static surface)."""
     w = np.zeros(occ_o.shape)
-    w[free_o] = s.cost_neutral - s.cost_violating
-    w[occ_o] = s.cost_neutral - s.cost_supported
-    if s.cost_static is not None:
-        w[occ_o & both] = s.cost_neutral - s.cost_static
-    w[dyn_o] += s.coverage_bonus
+    w[free_o] = costs.neutral - costs.violating
+    w[occ_o] = costs.neutral - costs.supported
+    if costs.static is not None:
+        w[occ_o & both] = costs.neutral - costs.static
+    w[dyn_o] += costs.coverage_bonus
     return w
 
 
@@ -91,81 +90,81 @@ def near_object(occ_any: np.ndarray, radius: int) -> np.ndarray:
     return ndimage.binary_dilation(occ_any, structure=np.ones((3, 3, 3), bool), iterations=max(radius, 1))
 
 
-def hypotheses(ctx: SearchContext, ci: int, search, full, raw: np.ndarray) -> list[scoring.Evaluation]:
+def hypotheses(ctx: SearchContext, ci: int, search: ClusterPoints, full: ClusterPoints,
+               raw: np.ndarray) -> list[Hypothesis]:
     """Scored hypotheses for cluster ``ci``.
 
-    ``search`` = (pts, normals, colors) the motion is searched for (the cluster, or a residual piece of
-    it); ``full`` = the same for the whole cluster, which each result is evaluated on; ``raw`` [R, 3]
-    input points of ``search`` for ICP."""
+    ``search``: the voxels the motion is searched for (the cluster, or a residual piece of it);
+    ``full``: the whole cluster, which each result is evaluated on; ``raw`` [R, 3] input points of
+    ``search`` for ICP."""
     s, v = ctx.settings, ctx.grid.size
-    pts, nrm, col = search
+    sr, pts = s.search, search.points
     # translations (prismatic family) and rotations (revolute family) each get their own quota, so
     # neither family crowds the other out of the candidate list
     w = ctx.weights
-    if ctx.colour_support is not None and col is not None:
-        w = colour.gated_weights(ctx.colour_support, col, ctx.grid.shape, ctx.coarse, s.search_factor,
-                                 s.color_angle_deg, s.weight_blur)
-    slides = registration.fft_search(pts, w, ctx.coarse, ctx.rotations[:1], s.translation_peaks)
-    turns = registration.fft_search(pts, w, ctx.coarse, ctx.rotations[1:], s.peaks_per_rotation)
-    cands = registration.distinct(slides, pts, 1.0 * ctx.coarse.size, s.translation_peaks)
-    cands += registration.distinct(turns, pts, 1.0 * ctx.coarse.size, s.candidates_per_cluster)
-    Ts = [(c.T, "fft") for c in cands]
+    if ctx.colour_support is not None and search.colors is not None:
+        w = colour.gated_weights(ctx.colour_support, search.colors, ctx.grid.shape, ctx.coarse, sr.factor,
+                                 s.support.color_angle_deg, sr.weight_blur)
+    slides = registration.fft_search(pts, w, ctx.coarse, ctx.rotations[:1], sr.translation_peaks)
+    turns = registration.fft_search(pts, w, ctx.coarse, ctx.rotations[1:], sr.peaks_per_rotation)
+    cands = registration.distinct(slides, pts, 1.0 * ctx.coarse.size, sr.translation_peaks)
+    cands += registration.distinct(turns, pts, 1.0 * ctx.coarse.size, sr.candidates_per_cluster)
+    found = [Motion(c.T, "fft") for c in cands]
     plane = planes.fit_plane(pts) if len(pts) >= 10 else None
-    if plane is not None and plane.aspect > s.planar_aspect and cands:
+    if plane is not None and plane.aspect > sr.planar_aspect and cands:
         y = pts @ cands[0].T[:3, :3].T + cands[0].T[:3, 3]
         d, j = ctx.other.query(y)
-        dst = ctx.other.points[j[d < s.support_dist * v]]
-        if len(dst) >= 10 and planes.fit_plane(dst).aspect > s.planar_aspect:
-            Ts += [(T, "plane") for T in planes.plane_hinge_candidates(pts, dst)]
+        dst = ctx.other.points[j[d < s.support.dist * v]]
+        if len(dst) >= 10 and planes.fit_plane(dst).aspect > sr.planar_aspect:
+            found += [Motion(T, "plane") for T in planes.plane_hinge_candidates(pts, dst)]
 
     def score(T):
-        cost, covers = scoring.evaluate(T, pts, nrm, col, ctx.other, ctx.grid, s)
-        return float(cost.sum()) - s.coverage_bonus * len(np.unique(covers[covers >= 0]))
+        cost, covers = scoring.evaluate(T, search, ctx.other, ctx.grid, s.support, s.costs)
+        return float(cost.sum()) - s.costs.coverage_bonus * len(np.unique(covers[covers >= 0]))
 
     out = []
-    for T, src in Ts:
-        variants = _variants(ctx, T, src, score, pts, raw)
+    for m in found:
+        variants = _variants(ctx, m, score, pts, raw)
         if not variants:
             continue
-        Tv, sv = min(variants, key=lambda x: score(x[0]))
-        cost, covers = scoring.evaluate(Tv, *full, ctx.other, ctx.grid, s)
-        if s.sweep_check:
-            hit = sweep_collisions(Tv, full[0], ctx.static_tree, v, s)
-            cost = np.where(hit, np.maximum(cost, s.cost_violating), cost)
+        best = min(variants, key=lambda x: score(x.T))
+        cost, covers = scoring.evaluate(best.T, full, ctx.other, ctx.grid, s.support, s.costs)
+        if s.sweep.enabled:
+            hit = sweep_collisions(best.T, full.points, ctx.static_tree, v, s.sweep, s.prismatic_below_deg)
+            cost = np.where(hit, np.maximum(cost, s.costs.violating), cost)
             covers = np.where(hit, -1, covers)
-        out.append(scoring.Evaluation(ci, Tv, cost, covers, sv))
+        out.append(Hypothesis(ci, best.T, cost, covers, best.source))
     return out
 
 
-def _variants(ctx: SearchContext, T, src: str, score, pts: np.ndarray, raw: np.ndarray) -> list:
-    """Polished versions (transform, source) of one search result ``T``: local search, ICP, snaps to the
-    object's axes and to pure translations; only 1-DoF joint motions that pass the hinge prior."""
+def _variants(ctx: SearchContext, m: Motion, score, pts: np.ndarray, raw: np.ndarray) -> list[Motion]:
+    """Polished versions of one search result ``m``: local search, ICP, snaps to the object's axes and
+    to pure translations; only 1-DoF joint motions that pass the hinge prior."""
     s, v = ctx.settings, ctx.grid.size
-    T = revolute_projection(T, s.prismatic_below_deg)
-    variants = [(local_search(T, score, v), src + "+local")]
-    if s.icp:
+    T = revolute_projection(m.T, s.prismatic_below_deg)
+    variants = [Motion(local_search(T, score, v), m.source + "+local")]
+    if s.icp.enabled:
         Ti = registration.icp_refine(raw, ctx.target_pc, T, 1.5 * v)
         # ICP is a local polish: a jump means a degenerate (sliding) fit, e.g. a drawer whose sides
         # the other state never saw; keep the search result then
-        if registration.transform_distance(Ti, T, pts) <= s.icp_max_jump * v:
+        if registration.transform_distance(Ti, T, pts) <= s.icp.max_jump * v:
             Ti = revolute_projection(Ti, s.prismatic_below_deg)
-            variants.append((local_search(Ti, score, v), src + "+icp+local"))
-    for Tv, sv in list(variants):  # the object's own axes are the likeliest joint axes: try them
-        Ta = snap_to_axes(Tv, ctx.axes, s.axis_snap_deg, pts.mean(0), s.prismatic_below_deg)
+            variants.append(Motion(local_search(Ti, score, v), m.source + "+icp+local"))
+    for mv in list(variants):  # the object's own axes are the likeliest joint axes: try them
+        Ta = snap_to_axes(mv.T, ctx.axes, s.search.axis_snap_deg, pts.mean(0), s.prismatic_below_deg)
         if Ta is not None:
-            variants.append((local_search(Ta, score, v), sv + "+axis"))
-    for Tv, sv in list(variants):
-        if not 0 < _degrees(Tv) < s.prismatic_below_deg:
+            variants.append(Motion(local_search(Ta, score, v), mv.source + "+axis"))
+    for mv in list(variants):
+        if not 0 < _degrees(mv.T) < s.prismatic_below_deg:
             continue
         snap = np.eye(4)  # same mean displacement, no rotation, then translation-only ICP
-        t0 = (pts @ Tv[:3, :3].T + Tv[:3, 3] - pts).mean(0)
+        t0 = (pts @ mv.T[:3, :3].T + mv.T[:3, 3] - pts).mean(0)
         snap[:3, 3] = registration.translation_icp(pts, ctx.other.query, ctx.other.points, ctx.other.normals,
                                                    t0, 1.5 * v)
-        variants.append((local_search(snap, score, v), sv + "+snap"))
+        variants.append(Motion(local_search(snap, score, v), mv.source + "+snap"))
     # a small rotation is read as a prismatic joint, so it competes as the slide it will become
     # (a few-degree tilt can lay two flush fronts at different depths onto one plane)
-    return [(Tv, sv) for Tv, sv in variants if hinge_ok(ctx, Tv)
-            and not 0 < _degrees(Tv) < s.prismatic_below_deg]
+    return [mv for mv in variants if hinge_ok(ctx, mv.T) and not 0 < _degrees(mv.T) < s.prismatic_below_deg]
 
 
 def revolute_projection(T: np.ndarray, prismatic_below_deg: float) -> np.ndarray:
@@ -223,33 +222,34 @@ def local_search(T, score, v: float, steps=(0.5, 0.25), max_rounds: int = 4):
     return T
 
 
-def sweep_collisions(T: np.ndarray, pts: np.ndarray, static_tree, v: float, s) -> np.ndarray:
-    """[n] bool: points of the part that pass through the static body on the way from the canonical
-    pose to ``T`` (the joint's own path: a straight slide, or the rotation about the hinge line).
+def sweep_collisions(T: np.ndarray, pts: np.ndarray, static_tree: cKDTree | None, v: float, sweep: SweepSettings,
+                     prismatic_below_deg: float) -> np.ndarray:
+    """[n] bool: points ``pts`` [n, 3] of the part that pass through the static body on the way from the
+    canonical pose to ``T`` (the joint's own path: a straight slide, or the rotation about the hinge line).
 
-    A point collides when a pose along the first ``s.sweep_until`` of the path comes within
-    ``s.sweep_clearance`` voxels of a static point, unless it starts within a voxel of one or within
+    A point collides when a pose along the first ``sweep.until`` of the path comes within
+    ``sweep.clearance`` voxels of a static point, unless it starts within a voxel of one or within
     two voxels of the hinge line (attachment zones).
     A half-turn read as a slide, or a slab flipped about the wrong line, sweeps through the body."""
     if static_tree is None or len(pts) == 0:
         return np.zeros(len(pts), dtype=bool)
-    g = joint_from_transform(T, pts.mean(0), np.radians(s.prismatic_below_deg))
+    g = joint_from_transform(T, pts.mean(0), np.radians(prismatic_below_deg))
     if g.type == "prismatic":
         path = float(np.linalg.norm(T[:3, 3]))
     else:
         r = np.linalg.norm(np.cross(pts - g.origin, g.axis), axis=1).max()
         path = g.amount * r
-    n = int(min(s.sweep_max_steps, max(2, np.ceil(path / (0.5 * v)))))
+    n = int(min(sweep.max_steps, max(2, np.ceil(path / (0.5 * v)))))
     exempt = static_tree.query(pts, k=1)[0] < v  # already touching the body (runners, hinge side)
     if g.type == "revolute":
         exempt |= np.linalg.norm(np.cross(pts - g.origin, g.axis), axis=1) < 2.0 * v  # hinge zone
     hit = np.zeros(len(pts), dtype=bool)
     # the last part of the path is left out: a part comes to rest against the body (a closed door)
-    for lam in np.linspace(0.0, s.sweep_until, n + 1)[1:]:
+    for lam in np.linspace(0.0, sweep.until, n + 1)[1:]:
         if g.type == "prismatic":
             q = pts + lam * T[:3, 3]
         else:
             Tl = rotation_about_line(g.axis, g.origin, lam * g.amount)
             q = pts @ Tl[:3, :3].T + Tl[:3, 3]
-        hit |= static_tree.query(q, k=1)[0] < s.sweep_clearance * v
+        hit |= static_tree.query(q, k=1)[0] < sweep.clearance * v
     return hit & ~exempt

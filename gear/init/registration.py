@@ -9,6 +9,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import fft
 
 from gear.init.voxels import VoxelGrid
 from gear.maths import rotation_matrix
@@ -83,8 +84,6 @@ def fft_search(points: np.ndarray, weights: np.ndarray, grid: VoxelGrid, rotatio
 
     Returns the best translations per rotation as candidates, best first.
     """
-    from scipy import fft
-
     shape = np.asarray(grid.shape)
     half = shape // 2
     c = points.mean(0)
@@ -132,7 +131,7 @@ def icp_refine(src: np.ndarray, target, T0: np.ndarray, max_dist: float, iterati
     """Point-to-plane ICP (open3d) of ``src`` [N, 3] onto ``target`` (an open3d PointCloud with normals),
     starting at ``T0``; correspondences farther than ``max_dist`` are ignored (trimmed), so points the
     other state cannot see do not pull the fit. Returns the refined [4, 4]."""
-    import open3d as o3d
+    import open3d as o3d  # slow: 1-2 s import, only the ICP polish needs it
 
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(src, dtype=np.float64)))
     est = o3d.pipelines.registration.TransformationEstimationPointToPlane()
@@ -148,7 +147,7 @@ def icp_refine(src: np.ndarray, target, T0: np.ndarray, max_dist: float, iterati
 
 def target_cloud(points: np.ndarray, normals: np.ndarray | None, radius: float):
     """open3d PointCloud of the other state, with normals (estimated within ``radius`` when not given)."""
-    import open3d as o3d
+    import open3d as o3d  # slow: 1-2 s import, only the ICP target needs it
 
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points, dtype=np.float64)))
     if normals is not None:

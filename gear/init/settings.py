@@ -1,64 +1,49 @@
-"""Coarse-init settings (preset table ``[init]``); see gear.init.coarse and gear.init.scoring."""
+"""Coarse-init settings (preset table ``[init]``, one sub-table per group: ``[init.grid]``, ``[init.search]``,
+...); see gear.init.coarse, gear.init.scoring and gear.init.selection. Lengths are relative to the voxel
+or the object."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
-class InitSettings:
-    """Coarse-init settings (preset table ``[init]``). Lengths are relative to the voxel or object."""
+class GridSettings:
+    """The voxel grid both states share and its static / dynamic voxel sets (``[init.grid]``)."""
 
-    points: str = "depth"
-    """What the pipeline (gear.reconstruct) feeds coarse_init: 'depth' = each state's back-projected train
-    depth, fused (the measurement; labels go to the canonical surfels by nearest point), or 'surfels' =
-    the fitted surfel centres. On surfels, fridge came out with 3 parts and storage_multi's top drawer
-    was lost; on depth all 10 procedural objects are right at full resolution."""
-    depth_voxel_frac: float = 0.004
-    """... with points = 'depth': fusion voxel, fraction of the bounding diagonal."""
     voxel_frac: float = 0.01
     """Voxel edge as a fraction of the object's bounding diagonal (the seed's 0.1 / 0.01 of its unit
     scale are ~4% / ~0.4% of a diagonal). 1% keeps slim drawer fronts (~8% of the diagonal) dynamic
     after the 1-voxel dilation; flush parts are split by motion, not by a finer grid."""
-    search_factor: int = 2
-    """The FFT rotation × translation search runs on voxels this many times larger."""
-    axis_snap_deg: float = 15.0
-    """Hypotheses whose joint axis is this close to a world / body axis are also tried snapped to it."""
-    split_min_gain: float = 0.5
-    """A further motion inside an already explained component must gain this much per voxel (a second
-    door on the same hinge line lands many voxels in space the first door's motion left occluded, so
-    its gain per voxel is modest: fridge 0.97; spurious splits are rejected by min_coverage_frac)."""
-    sweep_check: bool = False
-    """Points that pass through the static body along a hypothesis's own joint path count as violating
-    (off: on oven / box_flip it did not remove the flipped-slab reading, and drawer runners trip it)."""
-    sweep_clearance: float = 0.35
-    """... 'through' = within this many voxels of a static point mid-path."""
-    sweep_until: float = 0.85
-    """... along this fraction of the path (the end rests against the body)."""
-    sweep_max_steps: int = 48
-    """... path samples (at most; ~half a voxel of motion per step)."""
-    hinge_max_dist: int = 3
-    """A revolute hypothesis's axis must pass within this many voxels of an observed point."""
-    split_clearance: float = 3.0
-    """Split searches use residual voxels this many voxels away from the voxels an accepted motion
-    supports (when enough remain): the hidden far face of a moved slab (a door's inner face) stays
-    with its part instead of seeding a duplicate motion."""
-    split_colocate_frac: float = 0.5
-    """A split is the same body seen twice, and is rejected, when at least this share of the voxels it
-    takes over were not contradicted by the part it splits from and land within 1.5 voxels of where
-    that part lands voxels only it supports (two bodies cannot be in one place; noisy box_flip: the
-    lid's inner face, hidden under the half turn, slid onto the closed top, where the half turn puts
-    the outer face). Voxels the part's motion contradicts need another motion: a real split. 0 = off."""
-    split_rounds: int = 2
-    """Rounds of re-searching motions on the unexplained residual of explained components."""
-    dilation: int = 1
-    """Morphological dilation of the static set V0 ∩ V1, in voxels (seed: 1)."""
     bounds_trim: float = 0.002
     """Share of the points ignored on each side, per axis, when the object's bounds are measured
     (``gear.maths.robust_bounds``): stray depth points must not set the voxel size."""
     pad_frac: float = 0.35
     """Grid padding on every side, fraction of the diagonal (room for FFT translations)."""
+    dilation: int = 1
+    """Morphological dilation of the static set V0 ∩ V1, in voxels (seed: 1)."""
     min_cluster_frac: float = 0.002
     """Components smaller than this fraction of the canonical occupied voxels are ignored."""
+
+
+@dataclass(frozen=True)
+class FreeSpaceSettings:
+    """The other state's free space, seen through by its cameras (``[init.free_space]``)."""
+
+    margin: float = 1.5
+    """Free space: a voxel centre must lie this many voxels in front of the measured depth."""
+    erosion: int = 1
+    """Free space is eroded by this many voxels (a voxel next to occupied / occluded space may hold a
+    surface the other state's cameras never saw, e.g. a nearly closed lid's underside)."""
+    min_views: int = 2
+    """Free space needs this many views seeing through the voxel centre."""
+
+
+@dataclass(frozen=True)
+class SearchSettings:
+    """The exhaustive rotation × translation search and the hypotheses it proposes (``[init.search]``)."""
+
+    factor: int = 2
+    """The FFT rotation × translation search runs on voxels this many times larger."""
     rotation_step_deg: float = 10.0
     """Angle step of the rotation search about each candidate axis."""
     weight_blur: float = 0.5
@@ -69,7 +54,31 @@ class InitSettings:
     """Distinct rotation hypotheses per component refined by ICP and scored."""
     translation_peaks: int = 4
     """Distinct pure-translation hypotheses per component (rotation = identity)."""
-    support_dist: float = 0.9
+    axis_snap_deg: float = 15.0
+    """Hypotheses whose joint axis is this close to a world / body axis are also tried snapped to it."""
+    hinge_max_dist: int = 3
+    """A revolute hypothesis's axis must pass within this many voxels of an observed point."""
+    planar_aspect: float = 3.0
+    """PCA aspect ratio above which a component is planar (seed: 3)."""
+
+
+@dataclass(frozen=True)
+class IcpSettings:
+    """The ICP polish of every hypothesis (``[init.icp]``)."""
+
+    enabled: bool = True
+    """Refine every hypothesis with point-to-plane ICP (open3d)."""
+    max_jump: float = 3.0
+    """ICP results moving the part by more than this many voxels (mean) from the search are dropped."""
+    points: int = 1500
+    """Source points per cluster used by ICP (random subset, seeded)."""
+
+
+@dataclass(frozen=True)
+class SupportSettings:
+    """When a moved voxel counts as landing on the other state's observed surface (``[init.support]``)."""
+
+    dist: float = 0.9
     """A moved voxel is supported within this many voxels of an other-state point."""
     normal_cos: float = 0.5
     """|n·n'| needed for support (unoriented normals)."""
@@ -81,29 +90,34 @@ class InitSettings:
     """Max angle between the RGB vectors for support (None: not tested). Shading scales a colour, so
     its direction survives a change of orientation; parts have distinct hues, so this keeps identical
     drawers from being matched to each other's slots."""
-    free_margin: float = 1.5
-    """Free space: a voxel centre must lie this many voxels in front of the measured depth."""
-    free_erosion: int = 1
-    """Free space is eroded by this many voxels (a voxel next to occupied / occluded space may hold a
-    surface the other state's cameras never saw, e.g. a nearly closed lid's underside)."""
-    free_min_views: int = 2
-    """Free space needs this many views seeing through the voxel centre."""
-    cost_supported: float = 0.0
+
+
+@dataclass(frozen=True)
+class CostSettings:
+    """Per-voxel costs of a moved voxel by where it lands, and the coverage reward (``[init.costs]``)."""
+
+    supported: float = 0.0
     """Cost of a moved voxel landing on observed surface."""
-    cost_neutral: float = 0.3
+    neutral: float = 0.3
     """Cost of a moved voxel landing in occluded / unobserved space."""
-    cost_clash: float | None = None
+    clash: float | None = None
     """Cost of a moved voxel landing on the other state's observed surface of another colour (the
     camera saw something else there). None: as neutral. Off: at 1.0 the boundary voxels of correctly
     moved parts, next to differently coloured surfaces, tipped box_flip and table_drawers."""
-    cost_static: float | None = 0.3
+    static: float | None = 0.3
     """Cost of a moved voxel landing on the other state's static surface (a voxel observed in both
     states, which the static body already explains: a part there would coincide with the body, e.g.
     a drawer slid onto the flat front of the carcass). None: as supported."""
-    cost_violating: float = 1.5
+    violating: float = 1.5
     """Cost of a moved voxel landing in free space."""
     coverage_bonus: float = 1.5
     """Reward per other-state dynamic voxel newly covered by a part."""
+
+
+@dataclass(frozen=True)
+class AcceptSettings:
+    """When a hypothesis becomes a movable part, and when two are one part (``[init.accept]``)."""
+
     min_gain: float = 0.5
     """A part must improve the voxels it takes over by this much on average."""
     min_moved_frac: float = 0.3
@@ -121,15 +135,76 @@ class InitSettings:
     """Two hypotheses are one part when their motions differ by under this many voxels ..."""
     merge_gap: float = 3.0
     """... and their voxels are within this many voxels of each other."""
+
+
+@dataclass(frozen=True)
+class SplitSettings:
+    """Further motions inside an already explained component (flush parts; ``[init.split]``)."""
+
+    min_gain: float = 0.5
+    """A further motion inside an already explained component must gain this much per voxel (a second
+    door on the same hinge line lands many voxels in space the first door's motion left occluded, so
+    its gain per voxel is modest: fridge 0.97; spurious splits are rejected by
+    ``accept.min_coverage_frac``)."""
+    min_frac: float = 0.1
+    """A further motion inside an already explained component must take over this fraction of it."""
+    clearance: float = 3.0
+    """Split searches use residual voxels this many voxels away from the voxels an accepted motion
+    supports (when enough remain): the hidden far face of a moved slab (a door's inner face) stays
+    with its part instead of seeding a duplicate motion."""
+    colocate_frac: float = 0.5
+    """A split is the same body seen twice, and is rejected, when at least this share of the voxels it
+    takes over were not contradicted by the part it splits from and land within 1.5 voxels of where
+    that part lands voxels only it supports (two bodies cannot be in one place; noisy box_flip: the
+    lid's inner face, hidden under the half turn, slid onto the closed top, where the half turn puts
+    the outer face). Voxels the part's motion contradicts need another motion: a real split. 0 = off."""
+    rounds: int = 2
+    """Rounds of re-searching motions on the unexplained residual of explained components."""
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """The sweep check: a hypothesis's joint path must not pass through the static body (``[init.sweep]``)."""
+
+    enabled: bool = False
+    """Points that pass through the static body along a hypothesis's own joint path count as violating
+    (off: on oven / box_flip it did not remove the flipped-slab reading, and drawer runners trip it)."""
+    clearance: float = 0.35
+    """... 'through' = within this many voxels of a static point mid-path."""
+    until: float = 0.85
+    """... along this fraction of the path (the end rests against the body)."""
+    max_steps: int = 48
+    """... path samples (at most; ~half a voxel of motion per step)."""
+
+
+@dataclass(frozen=True)
+class InitSettings:
+    """Coarse-init settings (preset table ``[init]``). Lengths are relative to the voxel or object."""
+
+    points: str = "depth"
+    """What the pipeline (gear.reconstruct) feeds coarse_init: 'depth' = each state's back-projected train
+    depth, fused (the measurement; labels go to the canonical surfels by nearest point), or 'surfels' =
+    the fitted surfel centres. On surfels, fridge came out with 3 parts and storage_multi's top drawer
+    was lost; on depth all 10 procedural objects are right at full resolution."""
+    depth_voxel_frac: float = 0.004
+    """... with points = 'depth': fusion voxel, fraction of the bounding diagonal."""
     prismatic_below_deg: float = 10.0
     """Rotation angles below this make the initial guess prismatic (seed's ε)."""
-    planar_aspect: float = 3.0
-    """PCA aspect ratio above which a component is planar (seed: 3)."""
-    icp: bool = True
-    """Refine every hypothesis with point-to-plane ICP (open3d)."""
-    icp_max_jump: float = 3.0
-    """ICP results moving the part by more than this many voxels (mean) from the search are dropped."""
-    icp_points: int = 1500
-    """Source points per cluster used by ICP (random subset, seeded)."""
-    split_min_frac: float = 0.1
-    """A further motion inside an already explained component must take over this fraction of it."""
+    grid: GridSettings = field(default_factory=GridSettings)
+    """Voxel grid and static / dynamic sets."""
+    free_space: FreeSpaceSettings = field(default_factory=FreeSpaceSettings)
+    """The other state's free space."""
+    search: SearchSettings = field(default_factory=SearchSettings)
+    """Exhaustive motion search and hypothesis generation."""
+    icp: IcpSettings = field(default_factory=IcpSettings)
+    """ICP polish of the hypotheses."""
+    support: SupportSettings = field(default_factory=SupportSettings)
+    """When a moved voxel is supported by the other state's surface."""
+    costs: CostSettings = field(default_factory=CostSettings)
+    """Per-voxel costs and the coverage reward."""
+    accept: AcceptSettings = field(default_factory=AcceptSettings)
+    """Part acceptance and merging."""
+    split: SplitSettings = field(default_factory=SplitSettings)
+    """Splitting explained components into further parts."""
+    sweep: SweepSettings = field(default_factory=SweepSettings)
+    """The (off by default) sweep check along each joint path."""

@@ -1,7 +1,8 @@
 """Voxel occupancy of point sets in one grid shared by both states, static/dynamic sets, free space.
 
 All lengths are in scene units; the voxel size is chosen by the caller relative to the object's
-bounding diagonal (see ``gear.init.coarse.InitSettings.voxel_frac``).
+bounding diagonal (see ``gear.init.settings.GridSettings.voxel_frac``). The coarse grid of the motion
+search (``coarse_grid``, ``pool``) lives here too: the search and the colour gating both pool onto it.
 """
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.fft import next_fast_len
 
+from gear.freespace import DepthViews, seen_through
 from gear.maths import robust_bounds
 
 
@@ -57,6 +59,20 @@ def make_grid(point_sets: list[np.ndarray], voxel_size: float, pad_frac: float, 
     # FFT-friendly sizes (the registration correlates whole grids)
     shape = tuple(int(next_fast_len(int(s), real=True)) for s in np.maximum(np.ceil((hi - lo) / voxel_size), 1))
     return VoxelGrid(origin=lo, size=float(voxel_size), shape=shape)  # type: ignore[arg-type]
+
+
+def coarse_grid(grid: VoxelGrid, factor: int) -> VoxelGrid:
+    """Same origin, voxels ``factor`` times larger, FFT-friendly shape."""
+    shape = tuple(int(next_fast_len(-(-n // factor), real=True)) for n in grid.shape)
+    return VoxelGrid(grid.origin, grid.size * factor, shape)  # type: ignore[arg-type]
+
+
+def pool(fine: np.ndarray, coarse: VoxelGrid, factor: int) -> np.ndarray:
+    """Block mean of a fine [X, Y, Z] array onto ``coarse`` [X', Y', Z'] (zero padded)."""
+    out = np.zeros(tuple(n * factor for n in coarse.shape), dtype=np.float64)
+    out[: fine.shape[0], : fine.shape[1], : fine.shape[2]] = fine
+    X, Y, Z = coarse.shape
+    return out.reshape(X, factor, Y, factor, Z, factor).mean(axis=(1, 3, 5))
 
 
 def occupancy(grid: VoxelGrid, points: np.ndarray) -> np.ndarray:
@@ -126,8 +142,6 @@ def free_space(grid: VoxelGrid, views, margin: float, min_views: int, bounds: np
 
 def _free_votes(grid: VoxelGrid, views, margin: float) -> np.ndarray:
     """[X, Y, Z] int32 number of views seeing through each voxel centre (gear.freespace, pixel depth)."""
-    from gear.freespace import DepthViews, seen_through
-
     centers = grid.centers().reshape(-1, 3).astype(np.float32)  # [P, 3]
     observed = DepthViews.from_views(views.cameras, views.depth, views.alpha, edge_px=0)
     return seen_through(centers, observed, margin).reshape(grid.shape)

@@ -10,6 +10,7 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
+from PIL import Image
 
 from gear.io.types import Camera, Views
 from gear.io.validate import Problems, decode_image, image_header, load_region_map
@@ -99,8 +100,6 @@ def _decode_view(p: ViewPlan, problems: Problems, max_pixels: int):
 
 def _decode_rgba(path: str, what: str, problems: Problems):
     """(rgb [H, W, 3], alpha [H, W]) float32 in [0, 1] from an image with an alpha channel."""
-    from PIL import Image
-
     try:
         with Image.open(path) as im:
             has_alpha = im.mode in ("RGBA", "LA", "PA") or "transparency" in im.info

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+import trimesh
 
 from gear.io.types import STATE_NAMES
 
@@ -115,8 +116,6 @@ def save_gt(out_dir: str, trans_info: Sequence[GTJoint | dict], meshes: dict[str
     frame); the whole-object mesh is their concatenation. Raises FileExistsError if gt/ exists and
     ``overwrite`` is False.
     """
-    import trimesh
-
     gt_dir = os.path.join(out_dir, "gt")
     if os.path.exists(gt_dir):
         if not overwrite:

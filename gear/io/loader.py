@@ -14,6 +14,7 @@ import math
 import os
 
 from gear.io.decode import ViewPlan, decode_split, empty_views, plan_size
+from gear.io.paris import load_paris
 from gear.io.save import transforms_name
 from gear.io.types import STATE_NAMES, Camera, Scene, StateData, opengl_to_opencv
 from gear.io.validate import DEFAULT_MAX_PIXELS, Problems, SceneError, check_rigid, read_json, safe_join
@@ -48,8 +49,6 @@ def load_scene(path: str, *, max_pixels: int = DEFAULT_MAX_PIXELS, load_test: bo
         raise SceneError(root, ["not a folder"])
     fmt = detect_format(root) if format == "auto" else format
     if fmt == "paris":
-        from gear.io.paris import load_paris
-
         return load_paris(root, max_pixels=max_pixels, load_test=load_test, require_depth=require_depth)
     if fmt != "artgs":
         raise ValueError(f"unknown format {format!r}: use 'auto', 'artgs' or 'paris'")

@@ -19,6 +19,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 RESULT_VERSION = 1
+"""Version of the result.json layout this code writes and reads (``ArticulationResult.version``); bump it
+when a field changes meaning or is removed."""
 
 
 @dataclass(frozen=True)
@@ -80,6 +82,7 @@ class ArticulationResult:
     source: str = ""
     """The capture folder this came from."""
     version: int = RESULT_VERSION
+    """Layout version of result.json (``RESULT_VERSION`` when written by this code)."""
 
     @property
     def num_movable(self) -> int:
@@ -89,7 +92,10 @@ class ArticulationResult:
         return asdict(self)
 
     @staticmethod
-    def from_json(d: dict) -> "ArticulationResult":
+    def from_json(d: dict, where: str = "result.json") -> "ArticulationResult":
+        """The result stored in ``d`` (parsed result.json); raises ValueError, naming ``where``, when its
+        version is missing, newer than or unknown to this code (``check_version``)."""
+        check_version(d, where)
         parts = tuple(PartResult(**p) for p in d["parts"])
         joints = tuple(
             JointResult(
@@ -131,7 +137,27 @@ def load_result(result_dir: str) -> ArticulationResult:
             d = json.load(f)
         except json.JSONDecodeError as e:
             raise ValueError(f"{path}: corrupt json ({e})") from e
-    return ArticulationResult.from_json(d)
+    return ArticulationResult.from_json(d, path)
+
+
+def check_version(d: dict, where: str = "result.json") -> int:
+    """The layout version of a parsed result.json, or ValueError saying what was found, what this code
+    reads and what to do (a missing, newer or unknown version is never read as the current one)."""
+    found = d.get("version") if isinstance(d, dict) else None
+    reads = f"this gear-twin reads result version {RESULT_VERSION}"
+    if found is None:
+        raise ValueError(f"{where}: no result version ('version' field missing); {reads}. Re-run "
+                         "`gear-twin reconstruct` to write a result this code can read.")
+    if isinstance(found, bool) or not isinstance(found, int) or found < 1:
+        raise ValueError(f"{where}: unknown result version {found!r}; {reads}. The file was not written by "
+                         "gear-twin or is damaged: re-run `gear-twin reconstruct`.")
+    if found > RESULT_VERSION:
+        raise ValueError(f"{where}: result version {found} is newer than this code; {reads}. Upgrade gear-twin "
+                         "(pip install -e . in a newer checkout) or re-run `gear-twin reconstruct` with this one.")
+    if found != RESULT_VERSION:
+        raise ValueError(f"{where}: result version {found} is older than this code and has no reader; {reads}. "
+                         "Re-run `gear-twin reconstruct` to write a current result.")
+    return found
 
 
 UNSEEN_ALPHA = 0

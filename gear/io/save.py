@@ -16,6 +16,7 @@ import os
 import shutil
 
 import numpy as np
+from PIL import Image
 
 from gear.io.types import STATE_NAMES, Scene, Views, opencv_to_opengl
 
@@ -85,8 +86,6 @@ def _check_representable(scene: Scene) -> None:
 
 
 def _save_views(views: Views, out_dir: str, state: str, split: str, time: float) -> None:
-    from PIL import Image
-
     frames = []
     names = views.names if len(views.names) == len(views) else tuple(f"{i:04d}" for i in range(len(views)))
     for i, (cam, name) in enumerate(zip(views.cameras, names)):

@@ -11,6 +11,7 @@ import os
 from dataclasses import dataclass, field
 
 import numpy as np
+from PIL import Image
 
 from gear.errors import InputError
 
@@ -112,8 +113,6 @@ def check_rigid(m, what: str, problems: Problems) -> np.ndarray | None:
 
 def image_header(path: str, what: str, problems: Problems, max_pixels: int) -> tuple[int, int, str] | None:
     """(width, height, mode) read from the image header only (no pixel decode), or None."""
-    from PIL import Image
-
     if not os.path.isfile(path):
         problems.add(f"{what}: missing file {os.path.relpath(path, problems.root)}")
         return None
@@ -135,8 +134,6 @@ def image_header(path: str, what: str, problems: Problems, max_pixels: int) -> t
 
 def decode_image(path: str, what: str, problems: Problems) -> np.ndarray | None:
     """Pixels of an image whose header was already checked; None when decoding fails."""
-    from PIL import Image
-
     try:
         with Image.open(path) as im:
             im.load()

@@ -24,15 +24,17 @@ motion are used; the sweep length and why it stopped are recorded in the result.
 from __future__ import annotations
 
 import numpy as np
+import trimesh
+from scipy.spatial import ConvexHull, cKDTree
+from trimesh.intersections import mesh_plane
 
 from gear.freespace import DepthViews, seen_through
 from gear.io.result import UNSEEN_ALPHA
+from gear.mesh.tsdf import MeshSettings
 
 
-def _section(mesh, e: np.ndarray, at: float):
+def _section(mesh: trimesh.Trimesh, e: np.ndarray, at: float):
     """Segments [M, 2, 3] of the mesh's cross-section with the plane x . e = at."""
-    from trimesh.intersections import mesh_plane
-
     return mesh_plane(mesh, e, e * at)
 
 
@@ -47,7 +49,7 @@ def _profile_points(segments: np.ndarray, spacing: float) -> np.ndarray:
     return np.concatenate(pts)
 
 
-def _pick_section(mesh, e: np.ndarray, voxel: float, s):
+def _pick_section(mesh: trimesh.Trimesh, e: np.ndarray, voxel: float, s: MeshSettings):
     """(position along e, segments, end of the seen surface along e) of the cross-section the sweep
     starts from, or None."""
     u = mesh.vertices @ e
@@ -65,11 +67,8 @@ def _pick_section(mesh, e: np.ndarray, voxel: float, s):
     return float(at[i]), sections[i], u_end
 
 
-def _sweep_mesh(segments: np.ndarray, e: np.ndarray, length: float, colors_from):
+def _sweep_mesh(segments: np.ndarray, e: np.ndarray, length: float, colors_from: trimesh.Trimesh) -> trimesh.Trimesh:
     """Triangles of the section swept by ``length`` along e, closed by the convex hull cap."""
-    import trimesh
-    from scipy.spatial import ConvexHull
-
     a, b = segments[:, 0], segments[:, 1]
     m = len(a)
     verts = np.concatenate([a, b, b + length * e, a + length * e])
@@ -90,16 +89,39 @@ def _sweep_mesh(segments: np.ndarray, e: np.ndarray, length: float, colors_from)
         verts = np.concatenate([verts, ends[hull]])
         fan = np.stack([np.full(len(hull) - 2, base), base + np.arange(1, len(hull) - 1), base + np.arange(2, len(hull))], 1)
         faces = np.concatenate([faces, fan])
-    from scipy.spatial import cKDTree
-
     _, nearest = cKDTree(colors_from.vertices).query(verts)
     cols = np.asarray(colors_from.visual.vertex_colors)[nearest].copy()  # [V, 4] RGBA
     cols[:, 3] = UNSEEN_ALPHA  # never seen: the export keeps it out of the visual mesh
     return trimesh.Trimesh(verts, faces, vertex_colors=cols, process=False)
 
 
-def complete_prismatic(mesh, axis: np.ndarray, T_other: np.ndarray, views: tuple[DepthViews, DepthViews],
-                       static_points: np.ndarray, scale: float, voxel: float, s):
+def _sweep_length(segments: np.ndarray, e: np.ndarray, at: float, end: float, n: int,
+                  views: tuple[DepthViews, DepthViews], T_other: np.ndarray, margin: float, voxel: float,
+                  s: MeshSettings) -> tuple[float, str]:
+    """(length, why it stopped) of the sweep of the section ``segments`` [M, 2, 3] at ``at`` along e, over
+    at most ``n`` slices one voxel apart: up to the first run of slices seen through in either state."""
+    prof = _profile_points(segments, voxel)  # [P, 3]
+    steps = voxel * np.arange(1, min(n, 4000) + 1)
+    pts = (prof[None] + steps[:, None, None] * e).reshape(-1, 3)  # [S * P, 3]
+    bad = np.zeros(len(pts), bool)
+    for v, T in zip(views, (np.eye(4), T_other)):
+        q = pts @ T[:3, :3].T + T[:3, 3]
+        bad |= seen_through(q, v, margin) >= s.complete_free_views
+    frac = bad.reshape(len(steps), len(prof)).mean(1)  # [S] seen-through fraction per slice
+    # within a margin of the seen end, rays graze the part's own edge: no evidence there
+    frac[at + steps <= end + margin] = 0.0
+    # a run of slices, not one: a ray grazing between two nearby surfaces can see past a lone slice
+    run = max(1, int(s.complete_free_run))
+    over_one = np.r_[frac > s.complete_free_frac, np.ones(run - 1, bool)]
+    over = np.flatnonzero(np.lib.stride_tricks.sliding_window_view(over_one, run).all(1))
+    k = int(over[0]) if len(over) else len(steps)
+    length = float(steps[k - 1]) if k > 0 else 0.0
+    return length, ("free space" if len(over) else "static body extent")
+
+
+def complete_prismatic(mesh: trimesh.Trimesh, axis: np.ndarray, T_other: np.ndarray,
+                       views: tuple[DepthViews, DepthViews], static_points: np.ndarray, scale: float, voxel: float,
+                       s: MeshSettings) -> tuple[trimesh.Trimesh, list[dict]]:
     """Sweep-complete one prismatic part.
 
     ``mesh``: the part's fused trimesh in the canonical frame; ``axis`` [3] its slide direction;
@@ -108,8 +130,6 @@ def complete_prismatic(mesh, axis: np.ndarray, T_other: np.ndarray, views: tuple
     ``scale`` the bounding diagonal; ``voxel`` the TSDF voxel; ``s`` gear.mesh.MeshSettings (its
     ``complete_*`` fields). Returns (mesh, record): the completed mesh (the input when nothing was
     added) and what was done in each direction."""
-    import trimesh
-
     axis = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
     t = np.asarray(T_other, dtype=np.float64)[:3, 3]
     margin = s.complete_margin_frac * scale
@@ -129,23 +149,7 @@ def complete_prismatic(mesh, axis: np.ndarray, T_other: np.ndarray, views: tuple
         if n < 1:
             record.append({"direction": e.tolist(), "length": 0.0, "stopped": "outside the static body"})
             continue
-        prof = _profile_points(segments, voxel)  # [P, 3]
-        steps = voxel * np.arange(1, min(n, 4000) + 1)
-        pts = (prof[None] + steps[:, None, None] * e).reshape(-1, 3)  # [S * P, 3]
-        bad = np.zeros(len(pts), bool)
-        for v, T in zip(views, (np.eye(4), T_other)):
-            q = pts @ T[:3, :3].T + T[:3, 3]
-            bad |= seen_through(q, v, margin) >= s.complete_free_views
-        frac = bad.reshape(len(steps), len(prof)).mean(1)  # [S] seen-through fraction per slice
-        # within a margin of the seen end, rays graze the part's own edge: no evidence there
-        frac[at + steps <= end + margin] = 0.0
-        # a run of slices, not one: a ray grazing between two nearby surfaces can see past a lone slice
-        run = max(1, int(s.complete_free_run))
-        over_one = np.r_[frac > s.complete_free_frac, np.ones(run - 1, bool)]
-        over = np.flatnonzero(np.lib.stride_tricks.sliding_window_view(over_one, run).all(1))
-        k = int(over[0]) if len(over) else len(steps)
-        length = float(steps[k - 1]) if k > 0 else 0.0
-        stopped = "free space" if len(over) else "static body extent"
+        length, stopped = _sweep_length(segments, e, at, end, n, views, T_other, margin, voxel, s)
         if length < s.complete_min_voxels * voxel:
             record.append({"direction": e.tolist(), "length": 0.0, "stopped": stopped})
             continue

@@ -10,9 +10,13 @@ object's bounding diagonal. The largest connected component is kept; vertices ca
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+import torch
+import trimesh
+
+from gear.render import Surfels, render
 
 log = logging.getLogger(__name__)
 
@@ -71,7 +75,11 @@ def fuse_depth(depths: list[np.ndarray], colors: list[np.ndarray], cameras: list
                voxel: float, sdf_trunc: float, max_voxels: int) -> FusedMesh | None:
     """TSDF-fuse depth maps [H, W] (0 = empty) with colours [H, W, 3] seen by ``cameras`` (OpenCV c2w,
     gear.io Camera) inside ``bounds`` [2, 3]. Returns None when nothing was fused."""
-    import open3d as o3d
+    try:
+        import open3d as o3d  # slow: 1-2 s import, only the TSDF fusion needs it
+    except ImportError as e:
+        raise ImportError(f"TSDF part meshing needs open3d ({e}): pip install 'open3d==0.20.0' "
+                          "(or pip install -e . in the gear-twin checkout)") from e
 
     lo, hi = bounds[0] - 2 * sdf_trunc, bounds[1] + 2 * sdf_trunc
     length = float((hi - lo).max())
@@ -98,16 +106,14 @@ def fuse_depth(depths: list[np.ndarray], colors: list[np.ndarray], cameras: list
                      np.asarray(m.vertex_colors).copy(), voxel)
 
 
-def largest_component(mesh):
+def largest_component(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     """The connected component of a trimesh with the most faces."""
     parts = mesh.split(only_watertight=False)
     return max(parts, key=lambda p: len(p.faces)) if len(parts) > 1 else mesh
 
 
-def to_trimesh(fused: FusedMesh, largest: bool):
+def to_trimesh(fused: FusedMesh, largest: bool) -> trimesh.Trimesh:
     """FusedMesh -> trimesh.Trimesh with vertex colours (largest component when asked)."""
-    import trimesh
-
     cols = np.concatenate([np.clip(fused.colors, 0, 1) * 255, np.full((len(fused.colors), 1), 255)], 1)
     mesh = trimesh.Trimesh(fused.vertices, fused.faces, vertex_colors=cols.astype(np.uint8), process=True)
     return largest_component(mesh) if largest else mesh
@@ -116,17 +122,11 @@ def to_trimesh(fused: FusedMesh, largest: bool):
 def moved_camera(cam, T: np.ndarray):
     """The camera that sees a body at its canonical pose as ``cam`` sees it after motion T [4, 4]:
     c2w' = T^-1 c2w."""
-    from dataclasses import replace
-
     return replace(cam, c2w=np.linalg.inv(T) @ cam.c2w)
 
 
-def render_part_views(part_surfels, cameras: list, min_alpha: float):
+def render_part_views(part_surfels: Surfels, cameras: list, min_alpha: float) -> tuple[list, list]:
     """Depth [H, W] and colour [H, W, 3] of ``part_surfels`` from each camera (no other part in view)."""
-    import torch
-
-    from gear.render import render
-
     depths, colors = [], []
     with torch.no_grad():
         for cam in cameras:
@@ -139,7 +139,7 @@ def render_part_views(part_surfels, cameras: list, min_alpha: float):
     return depths, colors
 
 
-def part_meshes(surfels, labels: np.ndarray, transforms: np.ndarray, cams_canonical: list, cams_other: list,
+def part_meshes(surfels: Surfels, labels: np.ndarray, transforms: np.ndarray, cams_canonical: list, cams_other: list,
                 scale: float, s: MeshSettings) -> tuple[dict[int, tuple], list[str]]:
     """Mesh every part: returns ({part: (mesh_canonical, mesh_other)}, notes). ``transforms`` [K+1, 4, 4]
     are the part motions canonical -> other; ``scale`` the object's bounding diagonal."""
@@ -151,8 +151,6 @@ def part_meshes(surfels, labels: np.ndarray, transforms: np.ndarray, cams_canoni
         if sel.sum() < 4:
             notes.append(f"part {k}: {int(sel.sum())} surfels, no mesh")
             continue
-        import torch
-
         part = surfels.index(torch.from_numpy(sel))
         cams = list(cams_canonical) + [moved_camera(c, transforms[k]) for c in cams_other]
         depths, colors = render_part_views(part, cams, s.min_alpha)

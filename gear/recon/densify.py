@@ -2,7 +2,7 @@
 
 Parameters (leaf tensors): means [N, 3], quats [N, 4], log_scales [N, 2], opacity logits [N],
 colors [N, 3]. Densification follows 3DGS in spirit: surfels whose centre gradient, averaged over
-the steps they were visible, is in the top ``densify_frac`` are split into two smaller ones offset
+the steps they were visible, is in the top ``split_frac`` are split into two smaller ones offset
 along their tangent axes; low-opacity and oversized surfels are pruned.
 """
 from __future__ import annotations
@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from gear.recon.settings import DensifySettings, LearningRates
 from gear.render import Surfels, quat_to_rotmat
 
 _KEYS = ("means", "quats", "log_scales", "opacity_logit", "colors")
@@ -39,20 +40,21 @@ def surfels(p: dict) -> Surfels:
                    p["colors"].clamp(0.0, 1.0))
 
 
-def make_optimizer(p: dict, s, diag: float) -> torch.optim.Adam:
-    groups = [{"params": [p["means"]], "name": "means", "lr": s.lr_means * diag},
-              {"params": [p["quats"]], "name": "quats", "lr": s.lr_quats},
-              {"params": [p["log_scales"]], "name": "log_scales", "lr": s.lr_scales},
-              {"params": [p["opacity_logit"]], "name": "opacity_logit", "lr": s.lr_opacity},
-              {"params": [p["colors"]], "name": "colors", "lr": s.lr_colors}]
+def make_optimizer(p: dict, lr: LearningRates, diag: float) -> torch.optim.Adam:
+    """Adam over the parameter groups of ``p``; the centre rate is relative to the bounding diagonal."""
+    groups = [{"params": [p["means"]], "name": "means", "lr": lr.means * diag},
+              {"params": [p["quats"]], "name": "quats", "lr": lr.quats},
+              {"params": [p["log_scales"]], "name": "log_scales", "lr": lr.scales},
+              {"params": [p["opacity_logit"]], "name": "opacity_logit", "lr": lr.opacity},
+              {"params": [p["colors"]], "name": "colors", "lr": lr.colors}]
     return torch.optim.Adam(groups, eps=1e-15, foreach=True)
 
 
-def set_lr(opt: torch.optim.Adam, s, diag: float, frac: float) -> None:
+def set_lr(opt: torch.optim.Adam, lr: LearningRates, diag: float, frac: float) -> None:
     """Exponential decay of the centre learning rate to 10% over the run (3DGS schedule shape)."""
     for g in opt.param_groups:
         if g["name"] == "means":
-            g["lr"] = s.lr_means * diag * (0.1 ** frac)
+            g["lr"] = lr.means * diag * (0.1 ** frac)
 
 
 @torch.no_grad()
@@ -80,7 +82,7 @@ def _select(p: dict, keep: torch.Tensor, extra: dict | None = None) -> dict:
 
 
 @torch.no_grad()
-def prune(p: dict, s, diag: float) -> dict:
+def prune(p: dict, s: DensifySettings, diag: float) -> dict:
     """Drop transparent (opacity < prune_opacity) and oversized surfels."""
     op = torch.sigmoid(p["opacity_logit"])
     big = p["log_scales"].exp().max(dim=1).values > s.max_scale_frac * diag
@@ -89,11 +91,12 @@ def prune(p: dict, s, diag: float) -> dict:
 
 
 @torch.no_grad()
-def densify_and_prune(p: dict, s, diag: float, rng: np.random.Generator) -> dict:
-    """Split the surfels with the largest mean centre gradient (within the budget), then prune."""
+def densify_and_prune(p: dict, s: DensifySettings, max_surfels: int, diag: float, rng: np.random.Generator) -> dict:
+    """Split the surfels with the largest mean centre gradient (within the budget: ``split_frac`` of them,
+    never above ``max_surfels`` in all), then prune."""
     n = len(p["means"])
     avg = p["grad_acc"] / p["grad_cnt"].clamp_min(1)
-    budget = max(0, min(int(s.densify_frac * n), s.max_surfels - n))
+    budget = max(0, min(int(s.split_frac * n), max_surfels - n))
     if budget > 0:
         idx = torch.topk(avg, budget).indices
         idx = idx[avg[idx] > 0]

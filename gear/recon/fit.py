@@ -11,77 +11,18 @@ import logging
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 import torch
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gear.recon import densify
 from gear.recon.init_from_depth import surfels_from_depth
-from gear.recon.losses import LossSettings, psnr, render_loss_terms
+from gear.recon.losses import psnr, render_loss_terms
+from gear.recon.settings import ReconSettings
+from gear.render import Surfels, render
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class ReconSettings:
-    """Per-state fit settings (preset table ``[recon]``)."""
-
-    iterations: int = 300
-    """Optimisation steps (one train view each). Defaults = the fast preset; paper preset: 30000."""
-    resolution_scale: float = 0.5
-    """Images and cameras are resized by this factor for fitting (1.0 = full resolution)."""
-    init_voxel_frac: float = 0.006
-    """Depth fusion voxel as a fraction of the bounding diagonal (grown to respect max_surfels)."""
-    max_surfels: int = 20000
-    """Upper bound on the surfel count (initial fusion and densification)."""
-    init_scale_mult: float = 0.7
-    """Initial tangent std = this × max(fusion voxel, pixel footprint)."""
-    init_opacity: float = 0.9
-    """Initial opacity."""
-    max_views: int | None = None
-    """Use at most this many train views (evenly spread); None = all."""
-    lr_means: float = 2e-4
-    """Adam learning rate of centres, × bounding diagonal (decays ×0.1 over the run)."""
-    lr_quats: float = 2e-3
-    """Adam learning rate of rotations."""
-    lr_scales: float = 1e-2
-    """Adam learning rate of log tangent scales."""
-    lr_opacity: float = 5e-2
-    """Adam learning rate of opacity logits."""
-    lr_colors: float = 1e-2
-    """Adam learning rate of colours."""
-    w_l1: float = 0.8
-    """Colour L1 weight (seed 0.8)."""
-    w_dssim: float = 0.2
-    """D-SSIM weight (seed 0.2)."""
-    w_depth: float = 1.0
-    """Depth log-L1 weight (seed 1.0); depth errors are relative to the bounding diagonal."""
-    w_alpha: float = 0.1
-    """Foreground L1 weight."""
-    densify_every: int = 100
-    """Densify / prune every this many steps ..."""
-    densify_from: int = 100
-    """... starting at this step ..."""
-    densify_until_frac: float = 0.6
-    """... until this fraction of the run."""
-    densify_frac: float = 0.05
-    """Fraction of surfels (largest accumulated gradient) split per densification."""
-    prune_opacity: float = 0.05
-    """Surfels below this opacity are pruned."""
-    max_scale_frac: float = 0.05
-    """Surfels with a tangent std above this fraction of the diagonal are pruned."""
-    eval_views: int | None = None
-    """Held-out views evaluated in the report (None = all test views)."""
-    backend: str = "auto"
-    """Render backend ('auto', 'torch', 'cpp', 'gsplat')."""
-    device: str = "cpu"
-    """Torch device."""
-    seed: int = 0
-    """Seed for view order and densification."""
-    progress: bool = True
-    """Show a rich progress bar with the loss."""
-
-    def loss_settings(self, diagonal: float) -> LossSettings:
-        return LossSettings(self.w_l1, self.w_dssim, self.w_depth, self.w_alpha, depth_scale=float(diagonal))
 
 
 @dataclass(frozen=True)
@@ -113,8 +54,6 @@ class FitReport:
 def _views_at(views, scale: float, max_views: int | None = None):
     """(cameras, rgb [N,H,W,3], alpha [N,H,W], depth [N,H,W]) resized by ``scale`` (area for colour and
     alpha; depth by nearest of valid pixels)."""
-    import cv2
-
     idx = np.arange(len(views))
     if max_views and len(idx) > max_views:
         idx = np.linspace(0, len(idx) - 1, max_views).round().astype(int)
@@ -138,9 +77,7 @@ def _views_at(views, scale: float, max_views: int | None = None):
     return cams, to(rgbs), to(alphas), to(depths)
 
 
-def _progress(enabled: bool, total: int):
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
+def _progress(enabled: bool, total: int) -> Progress:
     return Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                     TextColumn("loss {task.fields[loss]:.4f}"), TextColumn("n {task.fields[n]}"),
                     TimeElapsedColumn(), TimeRemainingColumn(), disable=not enabled, transient=False)
@@ -148,28 +85,26 @@ def _progress(enabled: bool, total: int):
 
 def fit_state_report(scene, state: int, settings: ReconSettings = ReconSettings()):
     """Fit surfels to state ``state`` (0 or 1) of ``scene`` (gear.io.Scene). Returns (Surfels, FitReport)."""
-    from gear.render import render
-
     s = settings
     t0 = time.perf_counter()
     torch.manual_seed(s.seed)
     rng = np.random.default_rng(s.seed)
     st = scene.state(state)
-    surf, info = surfels_from_depth(st.train, s.init_voxel_frac, s.max_surfels, s.init_scale_mult,
-                                    s.init_opacity, s.seed, s.max_views)
+    surf, info = surfels_from_depth(st.train, s.init.voxel_frac, s.max_surfels, s.init.scale_mult,
+                                    s.init.opacity, s.seed, s.max_views)
     diag = info["diagonal"]
     cams, rgb, alpha, depth = _views_at(st.train, s.resolution_scale, s.max_views)
-    lset = s.loss_settings(diag)
+    lset = s.loss.loss_settings(diag)
     params = densify.to_params(surf.to(s.device))
-    opt = densify.make_optimizer(params, s, diag)
+    opt = densify.make_optimizer(params, s.lr, diag)
     losses: list[float] = []
-    until = int(s.densify_until_frac * s.iterations)
+    until = int(s.densify.until_frac * s.iterations)
     order = np.concatenate([rng.permutation(len(cams)) for _ in range(s.iterations // max(len(cams), 1) + 1)])
     with _progress(s.progress, s.iterations) as bar:
         task = bar.add_task(f"surfels {st.name}", total=s.iterations, loss=float("nan"), n=len(surf))
         for it in range(s.iterations):
             i = int(order[it])
-            densify.set_lr(opt, s, diag, it / max(s.iterations - 1, 1))
+            densify.set_lr(opt, s.lr, diag, it / max(s.iterations - 1, 1))
             out = render(densify.surfels(params), cams[i], backend=s.backend)
             terms = render_loss_terms(out, rgb[i].to(s.device), depth[i].to(s.device), alpha[i].to(s.device), lset)
             opt.zero_grad(set_to_none=True)
@@ -178,11 +113,11 @@ def fit_state_report(scene, state: int, settings: ReconSettings = ReconSettings(
             opt.step()
             if it % 10 == 0:
                 losses.append(float(terms["total"].detach()))
-            if s.densify_from <= it < until and (it + 1) % s.densify_every == 0:
-                params = densify.densify_and_prune(params, s, diag, rng)
-                opt = densify.make_optimizer(params, s, diag)
+            if s.densify.start <= it < until and (it + 1) % s.densify.every == 0:
+                params = densify.densify_and_prune(params, s.densify, s.max_surfels, diag, rng)
+                opt = densify.make_optimizer(params, s.lr, diag)
             bar.update(task, advance=1, loss=float(terms["total"].detach()), n=len(params["means"]))
-    params = densify.prune(params, s, diag)
+    params = densify.prune(params, s.densify, diag)
     final = densify.surfels(params).detach()
     report = _evaluate(final, st, s, diag, info, losses, t0)
     log.info("state %s: %d surfels, test PSNR %s dB, depth MAE %s (%.2f%% of diagonal), %.1f s", st.name,
@@ -196,9 +131,9 @@ def fit_state(scene, state: int, settings: ReconSettings = ReconSettings()):
 
 
 @torch.no_grad()
-def _evaluate(surf, st, s: ReconSettings, diag: float, info: dict, losses: list, t0: float) -> FitReport:
-    from gear.render import render
-
+def _evaluate(surf: Surfels, st, s: ReconSettings, diag: float, info: dict, losses: list, t0: float) -> FitReport:
+    """The report of the fitted surfels ``surf``: held-out PSNR (whole image, foreground) and depth error of
+    state ``st`` (gear.io.StateData) at the fit resolution."""
     res = (st.train.cameras[0].scaled(s.resolution_scale).width, st.train.cameras[0].scaled(s.resolution_scale).height)
     if len(st.test) == 0:
         return FitReport(st.name, len(surf), info, losses, None, None, None, None, time.perf_counter() - t0, res)

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from gear.maths import object_scale
+from gear.render import Surfels, rotmat_to_quat
 
 log = logging.getLogger(__name__)
 
@@ -99,8 +100,6 @@ def fused_depth(views, voxel_frac: float) -> DepthPoints:
 
 def frame_from_normals(n: torch.Tensor) -> torch.Tensor:
     """[N, 3] unit normals -> [N, 4] quaternions (w, x, y, z) whose rotation's third column is n."""
-    from gear.render import rotmat_to_quat
-
     a = torch.where((n[:, :1].abs() < 0.9), torch.tensor([1.0, 0.0, 0.0], dtype=n.dtype),
                     torch.tensor([0.0, 1.0, 0.0], dtype=n.dtype))
     tu = torch.linalg.cross(a, n)
@@ -116,8 +115,6 @@ def surfels_from_depth(views, voxel_frac: float, max_surfels: int, scale_mult: f
     ``voxel_frac``: fusion voxel as a fraction of the bounding diagonal; grown until at
     most ``max_surfels`` remain. Tangent std = ``scale_mult`` × max(voxel, footprint).
     Returns (Surfels float32, info dict with voxel size, diagonal and counts)."""
-    from gear.render import Surfels
-
     dp = depth_points(views, max_views=max_views)
     diag = object_scale(dp.points)
     voxel = voxel_frac * diag

@@ -6,7 +6,8 @@ Public API::
     out = render(surfels, camera, features=None, background=None, backend="auto")
     out.rgb [H, W, 3], out.alpha [H, W, 1], out.depth [H, W, 1], out.normal [H, W, 3], out.features
 
-Import direction: a leaf package (only gear.io types are accepted as cameras, duck-typed).
+Import direction: a leaf package (imports only itself, gear.maths and gear.errors; gear.io cameras are
+accepted duck-typed).
 """
 from gear.render.api import BACKENDS, DEGRADATIONS, RenderOutput, render, resolve_backend
 from gear.render.project import RasterSettings, TorchCamera, to_torch_camera

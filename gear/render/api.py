@@ -1,7 +1,7 @@
 """One entry point: ``render(surfels, camera, ...) -> RenderOutput``.
 
 Backends: ``"torch"`` (plain torch, any device, the reference), ``"cpp"`` (compiled CPU kernel with
-hand-written backward, built on first use), ``"gsplat"`` (CUDA, ``pip install gear-twin[cuda]``).
+hand-written backward, built on first use), ``"gsplat"`` (CUDA, ``pip install -e '.[cuda]'``).
 ``"auto"`` picks gsplat on CUDA tensors when importable, else cpp on CPU when it builds, else torch,
 logging (once) why a faster backend was not used.
 """
@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from gear.render import cpp_backend, gsplat_backend, torch_backend
 from gear.render.project import RasterSettings, TorchCamera, project, to_torch_camera
 from gear.render.surfels import Surfels
 
@@ -57,18 +58,13 @@ def resolve_backend(backend: str, device: torch.device) -> str:
         raise ValueError(f"unknown render backend {backend!r}; choose one of {BACKENDS}")
     if backend == "auto":
         if device.type == "cuda":
-            from gear.render import gsplat_backend
             ok, why = gsplat_backend.available()
             if ok:
                 return "gsplat"
             _degrade(f"render backend auto: gsplat unusable ({why}); using torch on {device}")
             return "torch"
         if device.type == "cpu":
-            try:
-                from gear.render import cpp_backend
-                ok, why = cpp_backend.available()
-            except ImportError as e:  # module missing from a partial install
-                ok, why = False, f"cannot import gear.render.cpp_backend: {e}"
+            ok, why = cpp_backend.available()
             if ok:
                 return "cpp"
             _degrade(f"render backend auto: C++ CPU kernel unavailable ({why}); using the slower torch backend")
@@ -112,10 +108,8 @@ def render(surfels: Surfels, camera, *, features: torch.Tensor | None = None,
     bg = torch.zeros(3, dtype=dt, device=dev) if background is None else torch.as_tensor(background, dtype=dt, device=dev)
     bg = bg.expand(3)
     if name == "cpp":  # everything compiled, incl. the image finishing below
-        from gear.render import cpp_backend
         return RenderOutput(*cpp_backend.render(surfels, cam, features, bg, settings), backend=name)
     if name == "gsplat":
-        from gear.render import gsplat_backend
         img, alpha, dsum, normal, feats, visible = gsplat_backend.render(surfels, cam, features, settings)
     else:
         img, alpha, dsum, normal, feats, visible = _render_torch(surfels, cam, features, settings)
@@ -124,8 +118,9 @@ def render(surfels: Surfels, camera, *, features: torch.Tensor | None = None,
     return RenderOutput(rgb, alpha, depth, normal, feats, visible, name)
 
 
-def _render_torch(surfels: Surfels, cam: TorchCamera, features, settings: RasterSettings):
-    from gear.render import torch_backend
+def _render_torch(surfels: Surfels, cam: TorchCamera, features: torch.Tensor | None, settings: RasterSettings):
+    """The plain-torch path: (rgb without background [H, W, 3], alpha [H, W, 1], depth sum [H, W, 1],
+    normal [H, W, 3], features [H, W, C] or None, visible [N])."""
     proj = project(surfels, cam, settings)
     parts = [surfels.colors] + ([features] if features is not None else []) + [proj.normals]
     vals = torch.cat([p.to(surfels.dtype) for p in parts], dim=1)  # [N, 3 + C + 3]

@@ -29,7 +29,8 @@ import threading
 
 import torch
 
-from gear.render.project import Projected, RasterSettings
+from gear.render.project import Projected, RasterSettings, TorchCamera, ray_transforms
+from gear.render.surfels import Surfels
 
 log = logging.getLogger(__name__)
 _CSRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "csrc")
@@ -127,7 +128,7 @@ def _suffix(dtype: torch.dtype) -> str:
     raise TypeError(f"cpp render backend supports float32/float64, got {dtype}")
 
 
-def bin_tiles(M: torch.Tensor, opac: torch.Tensor, depth: torch.Tensor, cam, s: RasterSettings):
+def bin_tiles(M: torch.Tensor, opac: torch.Tensor, depth: torch.Tensor, cam: TorchCamera, s: RasterSettings):
     """Compiled twin of project._pixel_ranges + project._bin_tiles (no grad).
 
     Returns pix_bbox [N, 4] int32, tile_offsets [T + 1] int64, flat_ids [I] int64, visible [N] bool,
@@ -150,7 +151,17 @@ def bin_tiles(M: torch.Tensor, opac: torch.Tensor, depth: torch.Tensor, cam, s: 
     return bbox, offsets, flat_ids, bbox[:, 0] <= bbox[:, 1], tx, ty
 
 
-def _camera_blob(cam, dtype) -> torch.Tensor:
+def project(surfels: Surfels, cam: TorchCamera, settings: RasterSettings) -> Projected:
+    """``project.project`` with the compiled binner: the same ray transforms (torch, differentiable) and
+    the same tile bins, binned by ``bin_tiles``."""
+    M, normals, depth = ray_transforms(surfels, cam)
+    with torch.no_grad():
+        pix, offsets, flat_ids, visible, tx, ty = bin_tiles(M.detach(), surfels.opacities.detach(), depth, cam,
+                                                            settings)
+    return Projected(M, normals, depth, visible, pix, offsets, flat_ids, tx, ty)
+
+
+def _camera_blob(cam: TorchCamera, dtype: torch.dtype) -> torch.Tensor:
     """[24] K (9), w2c rows 0..2 (12), camera centre (3) as the kernel expects."""
     return torch.cat([cam.K.reshape(-1), cam.w2c[:3].reshape(-1), cam.center.reshape(-1)]).to(dtype).contiguous()
 
@@ -229,7 +240,8 @@ class _Bins:
         self.tiles_x, self.tiles_y = tiles_x, tiles_y
 
 
-def render(surfels, cam, features, background, s: RasterSettings):
+def render(surfels: Surfels, cam: TorchCamera, features: torch.Tensor | None, background: torch.Tensor,
+           s: RasterSettings):
     """Full compiled render. Returns rgb [H,W,3] (with background), alpha [H,W,1], depth [H,W,1]
     (normalized), normal [H,W,3], features [H,W,C] or None, visible [N]."""
     if _load() is None:

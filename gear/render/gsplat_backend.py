@@ -1,6 +1,6 @@
 """gsplat CUDA backend: ``gsplat.rasterization_2dgs`` mapped onto our outputs.
 
-Install with ``pip install gear-twin[cuda]`` (gsplat >= 1.4, needs a CUDA toolchain on first use).
+Install with ``pip install -e '.[cuda]'`` (gsplat >= 1.4, needs a CUDA toolchain on first use).
 Differences from the CPU backends (see docs/BENCHMARKS.md for measured parity): gsplat composites
 the *centre* depth of each splat (``render_mode="RGB+ED"``) where ours uses the ray-splat
 intersection depth, and bounds splats by 3.33 sigma boxes instead of our exact alpha_min boxes.
@@ -10,6 +10,7 @@ from __future__ import annotations
 import torch
 
 from gear.render.project import RasterSettings, TorchCamera
+from gear.render.surfels import Surfels
 
 
 def available() -> tuple[bool, str]:
@@ -17,18 +18,20 @@ def available() -> tuple[bool, str]:
     if not torch.cuda.is_available():
         return False, "no CUDA device"
     try:
-        import gsplat  # noqa: F401
+        import gsplat  # noqa: F401  # optional: the CUDA backend, pip install -e '.[cuda]'
     except ImportError as e:
-        return False, f"gsplat not importable ({e}); install with: pip install 'gear-twin[cuda]'"
+        return False, (f"gsplat not importable ({e}); install with: pip install -e '.[cuda]' "
+                       "(from the gear-twin checkout)")
     return True, ""
 
 
-def render(surfels, cam: TorchCamera, features, settings: RasterSettings):
+def render(surfels: Surfels, cam: TorchCamera, features: torch.Tensor | None, settings: RasterSettings):
     """Returns (rgb_no_bg [H,W,3], alpha [H,W,1], depth_sum [H,W,1], normal [H,W,3], features, visible [N])."""
     try:
-        from gsplat import rasterization_2dgs
+        from gsplat import rasterization_2dgs  # optional: the CUDA backend, pip install -e '.[cuda]'
     except ImportError as e:
-        raise ImportError("render backend 'gsplat' needs gsplat: pip install 'gear-twin[cuda]'") from e
+        raise ImportError("render backend 'gsplat' needs gsplat: pip install -e '.[cuda]' "
+                          "(from the gear-twin checkout)") from e
     N = len(surfels)
     dt = surfels.dtype
     f32 = surfels.to(dtype=torch.float32)  # gsplat kernels are float32

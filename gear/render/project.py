@@ -1,7 +1,9 @@
 """Camera conversion, surfel projection (2DGS ray transforms) and tile binning.
 
-Shared by every CPU backend. Differentiable outputs (ray transforms ``M``, normals) come from
-plain torch ops, so autograd carries rasterizer gradients back to means / quats / scales.
+Shared by every backend (settings, camera, ``Projected``) and the torch reference (projection,
+binning); the compiled twin (gear.render.cpp_backend.project) builds on this module, never the other
+way round. Differentiable outputs (ray transforms ``M``, normals) come from plain torch ops, so
+autograd carries rasterizer gradients back to means / quats / scales.
 
 Ray transform (gsplat's ``ray_transforms``, the transpose of the 2DGS paper's (WH)^T):
 ``M = K @ [s_u t_u^c | s_v t_v^c | p^c]`` maps surfel-plane coordinates (u, v, 1) to homogeneous
@@ -98,15 +100,11 @@ def ray_transforms(surfels: Surfels, cam: TorchCamera):
     return M, normals, centre[:, 2].detach()
 
 
-def project(surfels: Surfels, cam: TorchCamera, settings: RasterSettings, binner: str = "torch") -> Projected:
-    """Ray transforms + tile bins. ``binner``: 'torch' (reference) or 'cpp' (same bins, compiled)."""
+def project(surfels: Surfels, cam: TorchCamera, settings: RasterSettings) -> Projected:
+    """Ray transforms + tile bins in plain torch (the reference; ``cpp_backend.project`` is its compiled
+    twin)."""
     M, normals, depth = ray_transforms(surfels, cam)
     with torch.no_grad():
-        if binner == "cpp":
-            from gear.render import cpp_backend
-            pix, offsets, flat_ids, visible, tx, ty = cpp_backend.bin_tiles(M.detach(), surfels.opacities.detach(),
-                                                                              depth, cam, settings)
-            return Projected(M, normals, depth, visible, pix, offsets, flat_ids, tx, ty)
         pix = _pixel_ranges(M.detach(), surfels.opacities.detach(), cam, settings)
         offsets, flat_ids, visible, tx, ty = _bin_tiles(pix // settings.tile_size, depth, cam, settings.tile_size)
     return Projected(M, normals, depth, visible, pix.to(torch.int32), offsets, flat_ids, tx, ty)

@@ -2,6 +2,7 @@
 ``gear-twin bench render``)."""
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 import time
@@ -10,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from gear.io.types import Camera
+from gear.render import cpp_backend, gsplat_backend
 from gear.render.api import render
 from gear.render.surfels import Surfels, rotmat_to_quat
 
@@ -57,7 +60,6 @@ def sphere_scene(n: int, seed: int = 0, dtype=torch.float32, device="cpu") -> Su
 
 
 def _bench_camera(res: int):
-    from gear.io.types import Camera
     f = 1.2 * res
     return Camera(res, res, f, f, res / 2, res / 2, np.eye(4))
 
@@ -65,7 +67,6 @@ def _bench_camera(res: int):
 def _rss_reset() -> int:
     """Reset the kernel's peak-RSS counter; return current RSS in kB (0 if unsupported)."""
     try:
-        import ctypes
         ctypes.CDLL("libc.so.6").malloc_trim(0)  # hand freed heap pages back so reuse is not hidden
     except (OSError, AttributeError):
         pass
@@ -129,7 +130,6 @@ def bench_render(n: int, res: int, backend: str, repeats: int = 5, device="cpu")
 
 def available_backends() -> list[str]:
     """Backends runnable here, fastest first ('gsplat' needs CUDA, 'cpp' a C++ compiler)."""
-    from gear.render import cpp_backend, gsplat_backend
     names = []
     if gsplat_backend.available()[0]:
         names.append("gsplat")

@@ -1,5 +1,14 @@
-"""The shared typer application object."""
+"""The shared typer application, and the ``-v`` / ``-q`` flags every command takes.
+
+``gear-twin -v build ...`` and ``gear-twin build -v ...`` mean the same: the callback sets the logging
+up from the flags before the command, and each command sets it up again from its own flags
+(``gear_twin.logs.configure``), so either place works.
+"""
+from __future__ import annotations
+
 import typer
+
+from gear_twin import logs
 
 app = typer.Typer(
     name="gear-twin",
@@ -9,12 +18,20 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+VERBOSE = typer.Option(False, "--verbose", "-v", help="Also show every log message (debug included).")
+QUIET = typer.Option(False, "--quiet", "-q", help="Show errors only (and the final result line).")
+_FLAGS = {"verbose": False, "quiet": False}
+
 
 @app.callback()
-def _main(
-    verbose: bool = typer.Option(False, "--verbose", "-v", help="Log debug messages."),
-) -> None:
+def _main(verbose: bool = VERBOSE, quiet: bool = QUIET) -> None:
     """gear-twin: capture -> reconstruct -> export -> check."""
-    import logging
+    _FLAGS.update(verbose=verbose, quiet=quiet)
+    logs.configure(verbose, quiet)
 
-    logging.basicConfig(level=logging.DEBUG if verbose else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+
+def setup_logging(verbose: bool, quiet: bool) -> bool:
+    """Logging for one command from its own flags and the app's; returns whether output is quiet."""
+    verbose, quiet = verbose or _FLAGS["verbose"], quiet or _FLAGS["quiet"]
+    logs.configure(verbose, quiet and not verbose)
+    return quiet and not verbose

@@ -6,15 +6,17 @@
 
     @bench_app.command("em")
     def bench_em(...):
-        ...  # heavy imports inside the function
+        ...  # import the benchmark module inside the function (slow imports stay out of --help)
 
 and make sure that module is imported by gear_twin/cli/__init__.py (every command module already is).
 """
 from __future__ import annotations
 
+import os
+
 import typer
 
-from gear_twin.cli.app import app
+from gear_twin.cli.app import QUIET, VERBOSE, app, setup_logging
 
 bench_app = typer.Typer(help="Benchmarks: print timing / memory tables.", no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
@@ -33,13 +35,14 @@ def bench_render_cmd(
     repeats: int = typer.Option(5, help="Timed repeats per configuration (median reported)."),
     threads: int = typer.Option(0, help="torch.set_num_threads (0: leave torch's default)."),
     torch_max_surfels: int = typer.Option(20000, help="Skip the slow torch backend above this many surfels."),
+    verbose: bool = VERBOSE,
+    quiet: bool = QUIET,
 ):
     """ms per forward + backward and peak memory of gear.render.render on a synthetic sphere object."""
-    import os
+    setup_logging(verbose, quiet)
+    import torch  # slow: 1-2 s import; keeps --help instant
 
-    import torch
-
-    from gear_twin.bench.render import available_backends, bench_render
+    from gear_twin.bench.render import available_backends, bench_render  # slow: torch + the renderer
 
     if threads:
         torch.set_num_threads(threads)

@@ -1,326 +1,16 @@
-"""`gear-twin build OBJ_DIR -o OUT/asset.urdf`: capture -> reconstruct -> export -> check -> report.
-
-One command composing the stages (each still runnable alone: ``gear-twin reconstruct / export / check``).
-OUT/ receives the asset folder (asset.urdf, asset.xml, scene.xml, assets/, README.md, export_report.json),
-result/ (the ArticulationResult), check/ (report.json + images), report.html, settings.json (the
-effective settings + flags) and settings.toml (the same settings as a preset: ``--preset OUT/settings.toml``
-repeats the run), build.json (status, timings, degradations) and, when a check fails, FAILED.
-
-Inputs are validated before any heavy work (flags, settings, output folder writability, the whole capture,
-a cheap motion pre-check). Everything is written into a temp folder beside OUT and moved into place at the
-end, so an error or Ctrl-C never leaves a half-written asset and never touches an existing folder unless
-``--overwrite``. Exit codes: 0 = the check passed, 1 = the asset was written but failed its check,
-2 = unusable input (one clear message), 130 = interrupted.
-"""
+"""`gear-twin build OBJ_DIR -o OUT/asset.urdf`: capture -> reconstruct -> export -> check -> report
+(the build itself is ``gear_twin.build``; this module is its command line)."""
 from __future__ import annotations
 
-import dataclasses
-import json
 import os
-import time
-from dataclasses import dataclass, field
 from typing import List, Optional
 
-import numpy as np
 import typer
+from rich.console import Console
+from rich.markup import escape
 
-from gear.maths import object_scale
-from gear_twin.cli.app import app
-
-STAGES = ("inputs", "reconstruct", "export", "check", "report")
-
-
-@dataclass(frozen=True)
-class BuildSettings:
-    """Checks and report options of ``gear-twin build`` itself (preset table ``[build]``)."""
-
-    motion_tol: float = 0.02
-    """Pre-check: a depth point has moved when no point of the other state lies within this fraction
-    of the bounding diagonal."""
-    min_moved_frac: float = 0.005
-    """Pre-check: when fewer than this fraction of the points of either state moved, the capture shows
-    no motion (NoMotionError, before reconstruction)."""
-    preflight_points: int = 60000
-    """Depth points per state (seeded subsample) used by the motion pre-check."""
-    report_views: int = 3
-    """Input views per state shown in report.html."""
-    seed: int = 0
-    """Seed of the pre-check's subsample."""
-
-
-@dataclass(frozen=True)
-class Effective:
-    """Every stage's settings for one build, plus the flags that selected them."""
-
-    build: BuildSettings
-    pipeline: object
-    """gear.reconstruct.PipelineSettings (recon, init, em, mesh)."""
-    export: object
-    """twin.export.ExportSettings."""
-    check: object
-    """sim_checks.CheckSettings."""
-    run: dict = field(default_factory=dict)
-    """preset, sets, seed, num_parts, device."""
-
-    def sections(self) -> dict:
-        return {"build": dataclasses.asdict(self.build), **self.pipeline.to_dict(),
-                "export": dataclasses.asdict(self.export), "check": dataclasses.asdict(self.check)}
-
-
-@dataclass
-class Outcome:
-    """What a build produced (paths are final, after the move into place)."""
-
-    out_dir: str
-    urdf: str
-    passed: bool
-    failures: list
-    timings: dict
-    degraded: list
-    result: object = None
-    report: object = None
-
-
-def _seeded(st, seed):
-    if seed is not None and "seed" in {f.name for f in dataclasses.fields(st)}:
-        return dataclasses.replace(st, seed=int(seed))
-    return st
-
-
-def _check_device(device: str) -> None:
-    """--device: 'cpu' or 'cuda' (which must be usable by torch)."""
-    from gear.errors import InputError
-
-    if device not in ("cpu", "cuda"):
-        raise InputError(f"--device must be cpu or cuda, got {device!r}")
-    if device == "cuda":
-        import torch
-
-        if not torch.cuda.is_available():
-            raise InputError("--device cuda: no CUDA device is available to torch (use --device cpu)")
-
-
-def resolve_settings(preset: Optional[str], sets: List[str], seed: Optional[int], num_parts: Optional[int],
-                     device: str) -> Effective:
-    """Preset tables + ``--set`` overrides -> every stage's frozen settings. Raises InputError."""
-    from gear_twin.config import apply_overrides, load_preset, merge, parse_set, preset_path
-    from gear.errors import InputError
-    from gear_twin.config import pipeline_settings
-    from sim_checks import CheckSettings
-    from twin.export import ExportSettings
-
-    _check_device(device)
-    if num_parts is not None and num_parts < 1:
-        raise InputError(f"--num-parts must be >= 1, got {num_parts}")
-    try:
-        table = merge(load_preset(preset) if preset else {}, parse_set(sets or []))
-        build = _seeded(apply_overrides(BuildSettings(), table.pop("build", None)), seed)
-        pipe = pipeline_settings(None, {k: v for k, v in table.items() if k not in ("export", "check")}, seed)
-        pipe, device_notes = _device_pipeline(pipe, device)
-        exp = _seeded(apply_overrides(ExportSettings(), table.get("export")), seed)
-        chk = _seeded(apply_overrides(CheckSettings(), table.get("check")), seed)
-    except (ValueError, FileNotFoundError, TypeError) as e:
-        raise InputError(str(e)) from e
-    run = {"preset": preset, "preset_file": preset_path(preset) if preset else None, "sets": list(sets or []),
-           "seed": seed, "num_parts": num_parts, "device": device, "notes": device_notes}
-    return Effective(build, pipe, exp, chk, run)
-
-
-def _device_pipeline(pipe, device: str):
-    """Put ``device`` into every pipeline stage that has a ``device`` field; returns (settings, notes)
-    where notes name the stages that have none (they run on the CPU, recorded as a degradation)."""
-    changes, cpu_only = {}, []
-    for name in ("recon", "init", "em", "mesh"):
-        st = getattr(pipe, name)
-        if dataclasses.is_dataclass(st) and "device" in {f.name for f in dataclasses.fields(st)}:
-            changes[name] = dataclasses.replace(st, device=device)
-        else:
-            cpu_only.append(name)
-    notes = [f"--device {device}: stages {cpu_only} have no device setting and run on the CPU"] \
-        if device != "cpu" and cpu_only else []
-    return (dataclasses.replace(pipe, **changes) if changes else pipe), notes
-
-
-def _state_points(views, n: int, rng: np.random.Generator) -> np.ndarray:
-    """[M, 3] world points back-projected from every view's depth (seeded subsample of at most n)."""
-    pts = [cam.backproject(views.depth[i])[views.depth[i] > 0] for i, cam in enumerate(views.cameras)]
-    pts = np.concatenate(pts) if pts else np.zeros((0, 3))  # [M, 3]
-    if len(pts) > n:
-        pts = pts[rng.choice(len(pts), n, replace=False)]
-    return pts
-
-
-def motion_precheck(scene, s: BuildSettings) -> dict:
-    """Cheap test that the two states differ: the fraction of each state's depth points with no point
-    of the other state within ``motion_tol`` × diagonal. Raises NoMotionError when both are below
-    ``min_moved_frac``; returns the measured fractions."""
-    from scipy.spatial import cKDTree
-
-    from gear.errors import NoMotionError
-
-    rng = np.random.default_rng(s.seed)
-    clouds = [_state_points(st.train, s.preflight_points, rng) for st in scene.states]
-    if min(len(c) for c in clouds) < 10:
-        return {"moved_frac": None, "note": "too few depth points for the motion pre-check"}
-    both = np.concatenate(clouds)  # [M0 + M1, 3]
-    tol = s.motion_tol * object_scale(both, trim=0.005)
-    frac = [float((cKDTree(clouds[1 - k]).query(clouds[k], distance_upper_bound=tol)[0] > tol).mean()) for k in (0, 1)]
-    info = {"moved_frac": {scene.states[k].name: round(frac[k], 5) for k in (0, 1)}, "tol": tol}
-    if max(frac) < s.min_moved_frac:
-        raise NoMotionError(
-            f"no motion between the states of {scene.root!r}: only {100 * frac[0]:.2f}% / {100 * frac[1]:.2f}% of the "
-            f"depth points of {scene.states[0].name!r} / {scene.states[1].name!r} lie farther than "
-            f"{s.motion_tol:g} x the object's size from the other state (need >= {100 * s.min_moved_frac:.2f}%). "
-            "Capture the object in two different articulation states.")
-    return info
-
-
-def check_parts(result, num_parts: Optional[int]) -> None:
-    """After reconstruction: no movable part -> NoMotionError; fewer than --num-parts -> NumPartsError."""
-    from gear.errors import NoMotionError, NumPartsError
-
-    if not result.joints:
-        raise NoMotionError("reconstruction found no moving part between the two states "
-                            f"(degradations: {'; '.join(result.degraded) or 'none'})")
-    if num_parts is not None and len(result.joints) < num_parts:
-        raise NumPartsError(f"--num-parts {num_parts} but only {len(result.joints)} part(s) move between the "
-                            "states; pass a smaller --num-parts or omit it to estimate K")
-
-
-class StageProgress:
-    """One line per stage: a live rich display (spinner, what it is doing, elapsed) on a terminal; plain
-    lines as each stage starts / reports / ends otherwise (logs, CI, ``make demo | tee``)."""
-
-    def __init__(self, console):
-        from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
-
-        self.console = console
-        self.live = console.is_terminal
-        self.progress = Progress(SpinnerColumn(), TextColumn("{task.fields[stage]:<12}"), TextColumn("{task.description}"),
-                                 TimeElapsedColumn(), console=console, transient=False) if self.live else None
-        self.tasks: dict[str, int] = {}
-        self.timings: dict[str, float] = {}
-        self._t0: dict[str, float] = {}
-
-    def __enter__(self):
-        if self.live:
-            self.progress.__enter__()
-        return self
-
-    def __exit__(self, *exc):
-        return self.progress.__exit__(*exc) if self.live else None
-
-    def _line(self, stage: str, what: str) -> None:
-        self.console.print(f"{stage:<12} {what}", markup=False, highlight=False)
-
-    def start(self, stage: str, what: str = "") -> None:
-        self._t0[stage] = time.perf_counter()
-        if self.live:
-            self.tasks[stage] = self.progress.add_task(what, total=1, stage=stage)
-        else:
-            self._line(stage, what)
-
-    def say(self, stage: str, what: str) -> None:
-        if self.live:
-            self.progress.update(self.tasks[stage], description=str(what)[:100])
-        else:
-            self._line(stage, f"  {what}")
-
-    def done(self, stage: str, what: str = "done") -> None:
-        self.timings[stage] = time.perf_counter() - self._t0[stage]
-        if self.live:
-            self.progress.update(self.tasks[stage], description=what, completed=1)
-        else:
-            self._line(stage, f"{what} ({self.timings[stage]:.1f} s)")
-
-
-def _fix_check_paths(report, tmp: str, final: str):
-    """The check ran inside the temp folder: rewrite its paths to the final folder and re-save it."""
-    from sim_checks import save_report
-
-    sub = lambda p: p.replace(tmp, final) if isinstance(p, str) else p  # noqa: E731
-    fixed = dataclasses.replace(report, asset=sub(report.asset), out_dir=sub(report.out_dir),
-                                reference=sub(report.reference))
-    save_report(fixed, os.path.join(tmp, "check"))
-    return fixed
-
-
-def _stage_reconstruct(scene, eff: Effective, tmp: str, prog: StageProgress):
-    from gear.io.result import save_result
-    from gear.reconstruct import reconstruct
-
-    prog.start("reconstruct", "surfels -> coarse init -> EM -> meshes")
-    rdir = os.path.join(tmp, "result")
-    os.makedirs(rdir)
-    result, meshes = reconstruct(scene, eff.pipeline, num_parts=eff.run["num_parts"], out_dir=rdir,
-                                 progress=lambda m: prog.say("reconstruct", m))
-    check_parts(result, eff.run["num_parts"])
-    save_result(result, rdir, meshes)
-    prog.done("reconstruct", f"{len(result.joints)} movable part(s): " + ", ".join(j.type for j in result.joints))
-    return result, rdir
-
-
-def _stage_export(result, rdir: str, eff: Effective, tmp: str, final: str, urdf_name: str, prog: StageProgress):
-    from twin.export import export
-    from twin.from_result import result_to_object
-
-    prog.start("export", "URDF + MJCF, collision, inertia")
-    obj = result_to_object(result, rdir, eff.export.limit_margin, eff.export.name)
-    obj = dataclasses.replace(obj, meta={**obj.meta, "result_dir": os.path.join(final, "result")})
-    paths = export(obj, tmp, eff.export, urdf_name=urdf_name)
-    prog.done("export", f"{len(obj.parts)} links, {len(obj.joints)} joints")
-    return paths
-
-
-def _stage_check(paths, obj_dir: str, rdir: str, eff: Effective, tmp: str, final: str, prog: StageProgress):
-    from sim_checks import validate
-
-    prog.start("check", "MuJoCo + PyBullet vs the capture")
-    report = validate(paths, obj_dir, eff.check, result=rdir, out_dir=os.path.join(tmp, "check"))
-    report = _fix_check_paths(report, tmp, final)
-    prog.done("check", "PASS" if report.passed else f"FAIL ({len(report.failures)} of {len(report.checks)} checks)")
-    return report
-
-
-def run_build(obj_dir: str, out: str, eff: Effective, overwrite: bool, console) -> Outcome:
-    """The whole build (see module doc). Raises InputError for unusable input before heavy work."""
-    from gear_twin.staging import check_writable, staged_dir
-    from gear_twin.report import write_outputs
-    from gear.errors import InputError
-    from gear.io import load_scene
-
-    if not out.endswith(".urdf") or os.path.basename(out) == ".urdf":
-        raise InputError(f"-o must name the URDF file to write (…/asset.urdf), got {out!r}")
-    final = check_writable(os.path.dirname(os.path.abspath(out)), overwrite)
-    cap, dst, cwd = os.path.realpath(obj_dir), os.path.realpath(final), os.path.realpath(os.getcwd())
-    if cap == dst or cap.startswith(dst + os.sep):
-        raise InputError(f"the output folder {final!r} holds the capture {obj_dir!r}; choose another -o")
-    if cwd == dst or cwd.startswith(dst + os.sep) or dst == os.path.dirname(dst):
-        raise InputError(f"the output folder {final!r} is the current folder (or holds it); the whole folder is "
-                         "written (and replaced with --overwrite): name a folder of its own, e.g. -o out/asset.urdf")
-    t0 = time.perf_counter()
-    with StageProgress(console) as prog:
-        prog.start("inputs", f"loading {obj_dir}")
-        scene = load_scene(obj_dir)
-        pre = motion_precheck(scene, eff.build)
-        prog.done("inputs", f"{sum(len(s.train) for s in scene.states)} train views, motion pre-check ok")
-        with staged_dir(final, overwrite) as tmp:
-            result, rdir = _stage_reconstruct(scene, eff, tmp, prog)
-            paths = _stage_export(result, rdir, eff, tmp, final, os.path.basename(out), prog)
-            report = _stage_check(paths, obj_dir, rdir, eff, tmp, final, prog)
-            prog.start("report", "report.html")
-            degraded = list(dict.fromkeys(eff.run.get("notes", []) + list(result.degraded)
-                                          + list(paths.report.get("degraded", []))))
-            timings = {**prog.timings, "total_before_report": time.perf_counter() - t0}
-            outcome = Outcome(final, os.path.join(final, os.path.basename(out)), report.passed,
-                              [f"{c.group}:{c.name} {c.detail}".strip() for c in report.failures], timings, degraded,
-                              result, report)
-            write_outputs(tmp, scene, result, paths.report, report, eff, outcome, pre)
-            prog.done("report", "report.html")
-    outcome.timings.pop("total_before_report", None)
-    outcome.timings["report"] = prog.timings["report"]
-    outcome.timings["total"] = time.perf_counter() - t0
-    return outcome
+from gear.errors import InputError
+from gear_twin.cli.app import QUIET, VERBOSE, app, setup_logging
 
 
 @app.command()
@@ -331,22 +21,23 @@ def build(
     num_parts: Optional[int] = typer.Option(None, "--num-parts", help="Number of movable parts K (estimated if omitted)."),
     device: str = typer.Option("cpu", "--device", help="cpu | cuda."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Seed for every stage (same input + preset + seed = same asset)."),
-    set_: List[str] = typer.Option([], "--set", help="Override one setting: section.field=value (repeatable), "
-                                   "sections build, recon, init, em, mesh, export, check."),
+    set_: List[str] = typer.Option([], "--set", help="Override one setting: section.field=value or "
+                                   "section.sub.field=value (repeatable); sections build, recon, init, em, mesh, "
+                                   "export, check."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing non-empty output folder."),
+    verbose: bool = VERBOSE,
+    quiet: bool = QUIET,
 ) -> None:
     """Build a validated sim-ready twin: reconstruct -> export -> check, with report.html."""
-    from rich.console import Console
-    from rich.markup import escape
+    quiet = setup_logging(verbose, quiet)
+    from gear_twin.build import resolve_settings, run_build  # slow: torch, simulators; keeps --help instant
 
-    from gear.errors import InputError
-
-    console = Console(stderr=True, soft_wrap=True)  # long paths stay on one line (copy-pasteable)
+    console = Console(stderr=True, soft_wrap=True, quiet=quiet)  # long paths stay on one line (copy-pasteable)
     try:
         eff = resolve_settings(preset, set_, seed, num_parts, device)
         outcome = run_build(obj_dir, out, eff, overwrite, console)
     except InputError as e:
-        console.print(f"[red]error:[/red] {escape(str(e))}", highlight=False)
+        Console(stderr=True, soft_wrap=True).print(f"[red]error:[/red] {escape(str(e))}", highlight=False)
         raise typer.Exit(2) from e
     except KeyboardInterrupt:
         console.print("[red]interrupted[/red]: nothing was written (the partial output was removed)")
@@ -356,29 +47,15 @@ def build(
         raise typer.Exit(1)
 
 
-def _summary(console, o: Outcome) -> None:
-    from rich.markup import escape
-
+def _summary(console: Console, o) -> None:
     for d in o.degraded:
         console.print(f"[yellow]degraded:[/yellow] {escape(d)}", highlight=False)
     console.print("timings: " + ", ".join(f"{k} {v:.1f}s" for k, v in o.timings.items()))
+    final = Console(stderr=True, soft_wrap=True)  # the result line shows even with -q
     if o.passed:
-        console.print(f"[green]PASS[/green]: wrote {escape(o.urdf)}")
+        final.print(f"[green]PASS[/green]: wrote {escape(o.urdf)}")
     else:
-        console.print(f"[red]FAILED[/red]: the asset {escape(o.urdf)} was written but failed {len(o.failures)} check(s):")
+        final.print(f"[red]FAILED[/red]: the asset {escape(o.urdf)} was written but failed {len(o.failures)} check(s):")
         for f in o.failures[:10]:
             console.print(f"  - {escape(f)}", highlight=False)
     console.print(f"report: {escape(os.path.join(o.out_dir, 'report.html'))}")
-
-
-def write_json(path: str, data) -> None:
-    """json.dump with numpy scalars/arrays converted."""
-    def conv(x):
-        if isinstance(x, np.ndarray):
-            return x.tolist()
-        if isinstance(x, (np.floating, np.integer)):
-            return x.item()
-        return str(x)
-
-    with open(path, "w") as f:
-        json.dump(data, f, indent=2, default=conv)

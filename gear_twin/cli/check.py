@@ -4,30 +4,18 @@ side-by-side images into the output folder; exit code 0 = every check passed, 1 
 2 = unusable input (missing asset, unknown preset, bad --set)."""
 from __future__ import annotations
 
+import os
+
 import typer
+from rich.console import Console
 
-from gear_twin.cli.app import app
-
-
-def check_settings(preset: str | None, sets: list[str] | None):
-    """CheckSettings from the preset's [check] table and ``--set check.field=value`` flags."""
-    from gear_twin.config import apply_overrides, load_preset, merge, parse_set
-    from sim_checks import CheckSettings
-
-    tables = [load_preset(preset)] if preset else []
-    over = parse_set(sets or [])
-    other = sorted(set(over) - {"check"})
-    if other:
-        raise ValueError(f"gear-twin check only takes --set check.<field>=...; got sections {other}")
-    table = merge(*tables, over).get("check", {})
-    return apply_overrides(CheckSettings(), table)
+from gear_twin.cli.app import QUIET, VERBOSE, app, setup_logging
+from gear_twin.config import section_settings
 
 
 def write_html(report, out_dir: str) -> str:
     """A standalone check.html around ``sim_checks.html_section``."""
-    import os
-
-    from sim_checks import html_section
+    from sim_checks import html_section  # slow: simulators
 
     path = os.path.join(out_dir, "check.html")
     with open(path, "w") as f:
@@ -43,19 +31,17 @@ def check_cmd(
     result: str = typer.Option(None, "--result", help="Reconstruction folder (result.json): the reference motion."),
     out: str = typer.Option(None, "-o", "--out", help="Output folder for report.json and images (default: ASSET_DIR/check)."),
     preset: str = typer.Option(None, "--preset", help="Preset name or TOML file whose [check] table sets thresholds."),
-    set_: list[str] = typer.Option(None, "--set", help="Override one setting, e.g. --set check.iou_min=0.9"),
+    set_: list[str] = typer.Option(None, "--set", help="Override one setting, e.g. --set check.observed.iou_min=0.9"),
     failures_only: bool = typer.Option(False, "--failures-only", help="Print only the failing rows."),
+    verbose: bool = VERBOSE,
+    quiet: bool = QUIET,
 ) -> None:
     """Validate a built asset in both simulators against the observed states; non-zero exit on failure."""
-    import os
+    console = Console(quiet=setup_logging(verbose, quiet))
+    from sim_checks import CheckSettings, resolve_asset, rich_table, validate  # slow: MuJoCo, PyBullet
 
-    from rich.console import Console
-
-    from sim_checks import resolve_asset, rich_table, validate
-
-    console = Console()
     try:
-        settings = check_settings(preset, set_)
+        settings = section_settings(CheckSettings, "check", preset, set_, "check")
         files = resolve_asset(asset)
         missing = [p for p in (files.urdf, files.mjcf) if not os.path.isfile(p)]
         if missing and not (os.path.isfile(files.urdf) or os.path.isfile(files.mjcf)):
@@ -65,7 +51,7 @@ def check_cmd(
         if result is not None and not os.path.isfile(os.path.join(result, "result.json")):
             raise FileNotFoundError(f"--result {result!r} holds no result.json")
     except (ValueError, FileNotFoundError) as e:
-        console.print(f"[red]error:[/red] {e}")
+        Console(stderr=True).print(f"[red]error:[/red] {e}")
         raise typer.Exit(2) from e
     out_dir = out or os.path.join(files.folder, "check")
     if observed is None:
@@ -77,7 +63,7 @@ def check_cmd(
     html = write_html(report, out_dir)
     console.print(f"reference motion: {report.reference}")
     console.print(f"wrote {os.path.join(out_dir, 'report.json')}, {html} and {len(report.images)} images")
-    console.print("[green]PASS[/green]" if report.passed else f"[red]FAIL[/red]: {len(report.failures)} of "
-                  f"{len(report.checks)} checks failed")
+    Console().print("[green]PASS[/green]" if report.passed else f"[red]FAIL[/red]: {len(report.failures)} of "
+                    f"{len(report.checks)} checks failed")
     if not report.passed:
         raise typer.Exit(1)

@@ -3,9 +3,15 @@
 Prints a table and writes RESULT_DIR/metrics.json (see ``gear.metrics.evaluate``)."""
 from __future__ import annotations
 
-import typer
+import json
+import os
 
-from gear_twin.cli.app import app
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from gear.errors import InputError
+from gear_twin.cli.app import QUIET, VERBOSE, app, setup_logging
 
 
 def _fmt(x, digits: int = 3) -> str:
@@ -14,8 +20,6 @@ def _fmt(x, digits: int = 3) -> str:
 
 def render_tables(m: dict) -> list:
     """rich Tables of the metrics dict: summary, per joint, per movable part."""
-    from rich.table import Table
-
     summary = Table(title=f"gear-twin eval: {m['num_joints_pred']} predicted / {m['num_joints_gt']} GT joints")
     for col in ("metric", "start", "end", "mean"):
         summary.add_column(col, justify="left" if col == "metric" else "right")
@@ -46,21 +50,17 @@ def eval_cmd(
     obj_dir: str = typer.Argument(..., help="Capture folder holding gt/ (trans.json + GT meshes)."),
     samples: int = typer.Option(10_000, help="Surface samples per mesh for chamfer distances."),
     seeds: int = typer.Option(3, help="Number of sampling seeds (0..n-1) averaged over."),
+    verbose: bool = VERBOSE,
+    quiet: bool = QUIET,
 ) -> None:
     """Evaluate a reconstruction against ground truth; prints a table, writes RESULT_DIR/metrics.json."""
-    import json
-    import os
+    console = Console(quiet=setup_logging(verbose, quiet))
+    from gear.metrics import evaluate  # slow: trimesh; keeps --help instant
 
-    from rich.console import Console
-
-    from gear.errors import InputError
-    from gear.metrics import evaluate
-
-    console = Console()
     try:
         m = evaluate(result_dir, obj_dir, n_samples=samples, seeds=tuple(range(seeds)))
     except (InputError, FileNotFoundError, ValueError) as e:
-        console.print(f"[red]error:[/red] {e}")
+        Console(stderr=True).print(f"[red]error:[/red] {e}")
         raise typer.Exit(2) from e
     for table in render_tables(m):
         console.print(table)

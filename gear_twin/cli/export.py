@@ -3,25 +3,24 @@
 written to a temp folder and moved into place at the end."""
 from __future__ import annotations
 
+import dataclasses
+import os
 from typing import List, Optional
 
 import typer
+from rich.console import Console
 
-from gear_twin.cli.app import app
+from gear.errors import InputError
+from gear_twin.cli.app import QUIET, VERBOSE, app, setup_logging
+from gear_twin.config import section_settings
+from gear_twin.staging import staged_dir
+from twin.settings import ExportSettings
 
 
-def export_settings(preset: Optional[str], sets: List[str], recenter: bool):
+def export_settings(preset: Optional[str], sets: List[str], recenter: bool) -> ExportSettings:
     """ExportSettings from the preset's [export] table, ``--set export.field=value`` and --recenter."""
-    from gear_twin.config import apply_overrides, load_preset, merge, parse_set
-    from twin.export import ExportSettings
-
-    over = parse_set(sets or [])
-    other = sorted(set(over) - {"export"})
-    if other:
-        raise ValueError(f"gear-twin export only takes --set export.<field>=...; got sections {other}")
-    table = merge(load_preset(preset) if preset else {}, over).get("export", {})
-    settings = apply_overrides(ExportSettings(), table)
-    return apply_overrides(settings, {"recenter": True}) if recenter else settings
+    settings = section_settings(ExportSettings, "export", preset, sets, "export")
+    return dataclasses.replace(settings, recenter=True) if recenter else settings
 
 
 @app.command("export")
@@ -33,19 +32,13 @@ def export_cmd(
     set_: List[str] = typer.Option([], "--set", help="Override one setting, e.g. --set export.collision=convex_hull"),
     name: Optional[str] = typer.Option(None, "--name", help="Asset name (default: the capture folder's name)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing non-empty output folder."),
-    verbose: bool = typer.Option(False, "-v", "--verbose", help="Log every part's progress."),
+    verbose: bool = VERBOSE,
+    quiet: bool = QUIET,
 ) -> None:
     """Export a reconstruction as URDF + MJCF with collision hulls, inertia and limits."""
-    import logging
-    import os
-
-    from rich.console import Console
-
-    from gear_twin.staging import staged_dir
-    from gear.errors import InputError
-
-    console = Console(stderr=True)
-    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    console = Console(stderr=True, quiet=setup_logging(verbose, quiet))
+    from twin.export import export  # slow: trimesh, CoACD
+    from twin.from_result import load_articulated  # slow: as above
     try:
         if not out.endswith(".urdf"):
             raise InputError(f"-o must name the URDF file (…/asset.urdf), got {out!r}")
@@ -55,9 +48,6 @@ def export_cmd(
             settings = export_settings(preset, set_, recenter)
         except (ValueError, FileNotFoundError) as e:
             raise InputError(str(e)) from e
-        from twin.export import export
-        from twin.from_result import load_articulated
-
         try:
             obj = load_articulated(result_dir, settings.limit_margin, name)
         except ValueError as e:
@@ -66,12 +56,12 @@ def export_cmd(
         with staged_dir(out_dir, overwrite) as tmp:
             paths = export(obj, tmp, settings, urdf_name=os.path.basename(out))
     except InputError as e:
-        console.print(f"[red]error:[/red] {e}")
+        Console(stderr=True).print(f"[red]error:[/red] {e}")
         raise typer.Exit(2) from e
     rep = paths.report
     console.print(f"wrote {out} and {os.path.splitext(out)[0]}.xml ({len(obj.parts)} parts, {len(obj.joints)} joints)")
-    for jn, j in rep["joints"].items():
-        console.print(f"  {jn}: {j['type']} axis {tuple(round(a, 3) for a in j['axis'])} limits "
-                      f"[{j['limits'][0]:.3f}, {j['limits'][1]:.3f}]")
-    for d in rep["degraded"]:
+    for jn, j in rep.joints.items():
+        console.print(f"  {jn}: {j.type} axis {tuple(round(a, 3) for a in j.axis)} limits "
+                      f"[{j.limits[0]:.3f}, {j.limits[1]:.3f}]")
+    for d in rep.degraded:
         console.print(f"[yellow]degraded:[/yellow] {d}", markup=True)

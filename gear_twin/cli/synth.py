@@ -1,14 +1,22 @@
 """`gear-twin synth NAME -o DIR`: render a procedural articulated object into a two-state capture
-(ArtGS / GEAR format + gt/), and `gear-twin synth --list`: the objects and their joints."""
+(ArtGS / GEAR format + gt/), and `gear-twin synth --list`: the objects and their joints.
+The options' defaults are ``benchgen.settings.SynthSettings``'s."""
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from typing import Optional
 
 import typer
+from rich.console import Console
+from rich.table import Table
 
-from gear_twin.cli.app import app
+from benchgen.settings import NoiseSettings, SynthSettings, noise_preset
+from gear_twin.cli.app import QUIET, VERBOSE, app, setup_logging
+from gear_twin.config import apply_overrides, parse_set
+
+_D = SynthSettings()
 
 
 def joint_summary(obj) -> str:
@@ -23,11 +31,9 @@ def joint_summary(obj) -> str:
     return " + ".join(groups)
 
 
-def list_table(seed: int = 0, scale: float = 1.0):
+def list_table(seed: int = 0, scale: float = 1.0) -> Table:
     """A rich Table with one row per procedural object (built at ``seed``/``scale``)."""
-    from rich.table import Table
-
-    from benchgen import procedural
+    from benchgen import procedural  # slow: trimesh; only --list builds objects here
 
     t = Table(title=f"procedural objects (seed {seed}, scale {scale:g})")
     for col in ("name", "parts", "joints: motion start → end", "size", "description"):
@@ -44,24 +50,24 @@ def list_table(seed: int = 0, scale: float = 1.0):
 def synth(
     name: Optional[str] = typer.Argument(None, help="Procedural object name (see --list)."),
     out: Optional[str] = typer.Option(None, "-o", "--out", help="Output capture folder."),
-    views: int = typer.Option(48, help="Train views per state."),
-    test_views: int = typer.Option(8, help="Test views per state."),
-    res: int = typer.Option(256, help="Image resolution (square)."),
-    seed: int = typer.Option(0, help="Seed for the object, cameras, regions and noise."),
-    regions: bool = typer.Option(False, "--regions", help="Also write per-view region maps (mask/NNNN.npy)."),
-    noise: str = typer.Option("none", help="Capture noise preset: none | realistic."),
-    scale: float = typer.Option(1.0, help="Object scale (largest dimension ~ SCALE scene units)."),
-    material: str = typer.Option("textured", help="Object material: textured | plain | dark."),
-    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing scene in OUT."),
+    views: int = typer.Option(_D.views, help="Train views per state."),
+    test_views: int = typer.Option(_D.test_views, help="Test views per state."),
+    res: int = typer.Option(_D.res, help="Image resolution (square)."),
+    seed: int = typer.Option(_D.seed, help="Seed for the object, cameras, regions and noise."),
+    regions: bool = typer.Option(_D.regions, "--regions", help="Also write per-view region maps (mask/NNNN.npy)."),
+    noise: str = typer.Option(_D.noise, help="Capture noise preset: none | realistic."),
+    scale: float = typer.Option(_D.scale, help="Object scale (largest dimension ~ SCALE scene units)."),
+    material: str = typer.Option(_D.material, help="Object material: textured | plain | dark."),
+    overwrite: bool = typer.Option(_D.overwrite, "--overwrite", help="Replace an existing scene in OUT."),
     list_objects: bool = typer.Option(False, "--list", help="List the procedural objects and exit."),
     sets: Optional[list[str]] = typer.Option(None, "--set", help="Finer settings, repeatable: synth.FIELD=V "
                                              "(SynthSettings), noise.FIELD=V (NoiseSettings, on top of --noise), "
                                              "object.PARAM=V (procedural parameter, e.g. object.open_deg=45)."),
+    verbose: bool = VERBOSE,
+    quiet: bool = QUIET,
 ) -> None:
     """Render a procedural object at both states in MuJoCo and write the ArtGS/GEAR dataset + ground truth."""
-    from rich.console import Console
-
-    console = Console()
+    console = Console(quiet=setup_logging(verbose, quiet))
     if list_objects:
         console = Console(width=max(console.width, 150))
         console.print(list_table(seed=seed, scale=scale))
@@ -69,19 +75,17 @@ def synth(
     if not name or not out:
         console.print("[red]error:[/red] give an object NAME and -o DIR (or --list)")
         raise typer.Exit(2)
-    import logging
-    import os
-
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from benchgen.synth import synthesize
+    from benchgen import procedural  # slow: trimesh + MuJoCo rendering
+    from benchgen.synth import synthesize  # slow: as above
 
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     try:
-        settings, obj = _settings(name, sets or [], dict(views=views, test_views=test_views, res=res, seed=seed,
-                                  regions=regions, noise=noise, scale=scale, material=material, overwrite=overwrite))
+        settings, params = _settings(sets or [], dict(views=views, test_views=test_views, res=res, seed=seed,
+                                     regions=regions, noise=noise, scale=scale, material=material, overwrite=overwrite))
+        obj = procedural.make(name, seed=settings.seed, scale=settings.scale, material=settings.material, **params)
         result = synthesize(obj, out, settings)
     except (KeyError, ValueError, FileExistsError) as e:
-        console.print(f"[red]error:[/red] {e.args[0] if isinstance(e, KeyError) else e}")
+        Console(stderr=True).print(f"[red]error:[/red] {e.args[0] if isinstance(e, KeyError) else e}")
         raise typer.Exit(2) from e
     t = result.timings
     console.print(f"wrote {out}: {len(result.info['parts'])} parts, {views}+{test_views} views/state at {res}px, "
@@ -90,14 +94,9 @@ def synth(
     console.print(joint_summary_from_info(result.info))
 
 
-def _settings(name: str, sets: list[str], flags: dict):
-    """(SynthSettings, ArticulatedObject) from the flags and ``--set`` overrides (unknown sections or
+def _settings(sets: list[str], flags: dict) -> tuple[SynthSettings, dict]:
+    """(SynthSettings, procedural parameters) from the flags and ``--set`` overrides (unknown sections or
     fields raise ValueError)."""
-    from gear_twin.config import apply_overrides, parse_set
-    from benchgen.noise import NoiseSettings, noise_preset
-    from benchgen.synth import SynthSettings
-    from benchgen import procedural
-
     table = parse_set(sets)
     unknown = sorted(set(table) - {"synth", "noise", "object"})
     if unknown:
@@ -112,8 +111,7 @@ def _settings(name: str, sets: list[str], flags: dict):
             params[k] = float(v)
         except ValueError as e:
             raise ValueError(f"object.{k}: not a number ({v!r})") from e
-    obj = procedural.make(name, seed=settings.seed, scale=settings.scale, material=settings.material, **params)
-    return settings, obj
+    return settings, params
 
 
 def joint_summary_from_info(info: dict) -> str:

@@ -1,0 +1,201 @@
+"""Model selection after the EM: the ordered passes that turn the chosen iterate into the final parts.
+
+The EM loop (gear.em.schedule) picks the iterate with the lowest held-out render loss; ``select`` then
+runs ``PASSES`` on it, in this order, each recording its decision under its key:
+
+1. ``pruned`` (result.selection): a movable part whose motion puts under ``prune.min_support`` of the
+   canonical depth points on the other state's observed surface is dropped (its surfels become static);
+2. ``axis_snap`` (result.selection): joint axes aligned with the static body's frame where the depth and
+   the held-out views agree (gear.em.snap);
+3. ``merged_after_snap`` (result.selection): parts that the snap put on one joint are merged (gear.em.merge);
+4. ``em`` (result.evidence): the selected model's joint types and rotation angles;
+5. ``free_space_relabel`` (result.evidence): a surfel that its part's motion puts in space the other
+   state's cameras see through moves to the nearest part whose motion does not (gear.em.relabel);
+6. ``degraded``: a movable part left with under ``prune.min_surfels`` surfels is dropped (result.degraded).
+
+Passes 1-3 need the other state's depth (2-3 also the canonical state's), 5 the free-space views; a pass
+that does not apply records nothing.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Callable, Literal
+
+import numpy as np
+import torch
+
+from gear.em.blend import heldout_loss
+from gear.em.dualquat import dq_from_matrix
+from gear.em.icp import match_radius, matched_residuals
+from gear.em.merge import merge_alike
+from gear.em.mstep import project_motions
+from gear.em.relabel import free_space_relabel
+from gear.em.settings import EMSettings
+from gear.em.snap import snap_joints
+from gear.em.state import EMInputs, EMState, drop_part, keep_parts
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SelectionContext:
+    """What the passes read besides the part model."""
+
+    inp: EMInputs
+    """The EM's inputs (depth clouds, held-out views, free-space views, object scale)."""
+    s: EMSettings
+    """Settings (prune, axis_snap, merge, free_space, icp, logit_init, ...)."""
+    surfels: object
+    """Canonical surfels as the held-out loss renders them (appearance as trained)."""
+    means: np.ndarray
+    """[N, 3] float64 canonical surfel centres."""
+    spacing: float
+    """Median surfel spacing (scene units): the merge's touch radius is a multiple of it."""
+    src: tuple
+    """ICP source: the canonical depth points [M, 3], normals [M, 3], index of the nearest surfel [M]."""
+
+
+PassFn = Callable[[SelectionContext, EMState], "tuple[EMState, object] | None"]
+
+
+@dataclass(frozen=True)
+class Pass:
+    """One selection pass: ``run(ctx, state)`` -> (state, record), or None where it does not apply."""
+
+    key: str
+    """The record's key (in result.selection / result.evidence)."""
+    record_in: Literal["selection", "evidence", "degraded"]
+    """Where the record goes; 'degraded' records are lists of degradation notes."""
+    run: PassFn
+
+
+@dataclass
+class Selected:
+    """The final parts and every pass's record."""
+
+    state: EMState
+    """The part model after every pass."""
+    selection: dict = field(default_factory=dict)
+    """Records for result.selection, in pass order."""
+    evidence: dict = field(default_factory=dict)
+    """Records for result.evidence, in pass order."""
+    degraded: list = field(default_factory=list)
+    """Degradation notes."""
+
+
+def prune_unsupported(ctx: SelectionContext, state: EMState):
+    """Drop every movable part whose own motion puts under ``prune.min_support`` of the canonical depth
+    points on the other state's observed surface: nothing shows that it moved (its surfels become static).
+    The last movable part stays. Record: per part dict(part, matched_share, dropped)."""
+    inp, s = ctx.inp, ctx.s
+    if inp.cloud_other is None or s.prune.min_support <= 0:
+        return None
+    src_p, src_n, surf = ctx.src
+    cloud = inp.cloud_other
+    radius = match_radius(cloud, min(s.icp.radii), inp.scale)
+    T = state.transforms()  # [K+1, 4, 4]
+    labels = state.labels.numpy()[surf]  # [M] part of each depth point
+    records = []
+    for k in range(T.shape[0] - 1, 0, -1):  # from the last, so earlier indices stay valid
+        sel = labels == k
+        matched = np.isfinite(matched_residuals(src_p[sel], src_n[sel], cloud, T[k], radius))
+        share = int(matched.sum()) / max(len(src_p), 1)
+        # the last movable part stays: the coarse init saw motion, and no part at all is no answer
+        dropped = share < s.prune.min_support and state.num_parts > 2
+        rec = {"part": k, "matched_share": round(share, 6), "dropped": dropped}
+        records.append(rec)
+        if rec["dropped"]:
+            log.warning("EM: movable part %d dropped: its motion matches %.4f%% of the depth points", k, 100 * share)
+            state = drop_part(state, k, 0)
+    return state, records[::-1]
+
+
+def _snaps(ctx: SelectionContext) -> bool:
+    return (ctx.inp.cloud_other is not None and ctx.inp.cloud_canonical is not None
+            and ctx.s.axis_snap.angle_deg > 0)
+
+
+def snap_axes(ctx: SelectionContext, state: EMState):
+    """gear.em.snap on the selected iterate: axes aligned with the static frame where the data agree.
+    Record: gear.em.snap.snap_joints's."""
+    if not _snaps(ctx):
+        return None
+    inp, s, dtype = ctx.inp, ctx.s, state.dqs.dtype
+    labels = state.labels
+
+    def heldout(T: np.ndarray) -> float:
+        q = dq_from_matrix(torch.from_numpy(T)).to(dtype)
+        return heldout_loss(ctx.surfels, labels, q, inp.test, include_state0=s.appearance.train)
+
+    T, rec = snap_joints(ctx.src[0], ctx.src[1], labels.numpy()[ctx.src[2]], state.transforms(), state.types,
+                         inp.cloud_other, inp.scale, s, heldout)
+    dqs = project_motions(dq_from_matrix(torch.from_numpy(T)).to(dtype), state.types)
+    return EMState(state.logits, dqs, state.types, state.angles), rec
+
+
+def merge_after_snap(ctx: SelectionContext, state: EMState):
+    """Parts the axis snap aligned onto the same joint are one part (gear.em.merge). Record: the merges."""
+    if not _snaps(ctx) or ctx.s.merge.tol <= 0 or state.num_parts <= 2:
+        return None
+    return merge_alike(state, ctx.means, ctx.spacing, ctx.src, ctx.inp.cloud_other, ctx.inp.scale, ctx.s)
+
+
+def record_model(ctx: SelectionContext, state: EMState):
+    """The selected model's joint types and rotation angles (before the label passes)."""
+    return state, {"rotation_deg": state.angles, "joint_types": list(state.types)}
+
+
+def relabel_free_space(ctx: SelectionContext, state: EMState):
+    """gear.em.relabel on the selected parts (motions unchanged; masks become the hard labels).
+    Record: counts of the surfels seen through and moved."""
+    s = ctx.s
+    if not s.free_space.enabled or ctx.inp.free_space is None:
+        return None
+    labels, rec = free_space_relabel(ctx.means, state.labels.numpy(), state.transforms(), ctx.inp.free_space,
+                                     s.free_space.margin * ctx.inp.scale, s.free_space.views)
+    return state.with_labels(labels, s.logit_init), rec
+
+
+def drop_small_parts(ctx: SelectionContext, state: EMState):
+    """Movable parts with fewer than ``prune.min_surfels`` surfels are dropped (their surfels become
+    static). Record: one degradation note per dropped part."""
+    labels, least = state.labels.numpy(), ctx.s.prune.min_surfels
+    keep, notes = [0], []
+    for k in range(1, state.num_parts):
+        n = int((labels == k).sum())
+        if n < least:
+            notes.append(f"movable part {k} dropped: {n} surfels after EM (< {least})")
+            continue
+        keep.append(k)
+    if len(keep) == state.num_parts:
+        return state, notes
+    remap = np.zeros(state.num_parts, dtype=np.int64)  # dropped parts fall back to static
+    remap[keep] = np.arange(len(keep))
+    return keep_parts(state, keep).with_labels(remap[labels], ctx.s.logit_init), notes
+
+
+PASSES: tuple[Pass, ...] = (
+    Pass("pruned", "selection", prune_unsupported),
+    Pass("axis_snap", "selection", snap_axes),
+    Pass("merged_after_snap", "selection", merge_after_snap),
+    Pass("em", "evidence", record_model),
+    Pass("free_space_relabel", "evidence", relabel_free_space),
+    Pass("dropped_parts", "degraded", drop_small_parts),
+)
+"""The selection passes, in the order they run."""
+
+
+def select(ctx: SelectionContext, state: EMState, passes: tuple[Pass, ...] = PASSES) -> Selected:
+    """Run ``passes`` in order on ``state`` (the chosen iterate, motions projected onto the joint types)."""
+    out = Selected(state)
+    for p in passes:
+        res = p.run(ctx, out.state)
+        if res is None:
+            continue
+        out.state, record = res
+        if p.record_in == "degraded":
+            out.degraded.extend(record)
+        else:
+            getattr(out, p.record_in)[p.key] = record
+    return out

@@ -1,0 +1,282 @@
+"""The build: capture -> reconstruct -> export -> check -> report, behind `gear-twin build`.
+
+One command composing the stages (each still runnable alone: ``gear-twin reconstruct / export / check``).
+OUT/ receives the asset folder (asset.urdf, asset.xml, scene.xml, assets/, README.md, export_report.json),
+result/ (the ArticulationResult), check/ (report.json + images), report.html, settings.json (the
+effective settings + flags) and settings.toml (the same settings as a preset: ``--preset OUT/settings.toml``
+repeats the run), build.json (status, timings, degradations), build.log (every log message, debug
+included) and, when a check fails, FAILED.
+
+Inputs are validated before any heavy work (flags, settings, output folder writability, the whole capture,
+a cheap motion pre-check). Everything is written into a temp folder beside OUT and moved into place at the
+end, so an error or Ctrl-C never leaves a half-written asset and never touches an existing folder unless
+``--overwrite``. Exit codes: 0 = the check passed, 1 = the asset was written but failed its check,
+2 = unusable input (one clear message), 130 = interrupted.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from gear.errors import InputError, NoMotionError, NumPartsError
+from gear.io import load_scene
+from gear.io.result import save_result
+from gear.maths import object_scale
+from gear.em.settings import EMSettings
+from gear.init.settings import InitSettings
+from gear.mesh.tsdf import MeshSettings
+from gear.recon.settings import ReconSettings
+from gear.reconstruct import PipelineSettings, reconstruct
+from gear_twin import logs
+from gear_twin.config import apply_overrides, load_preset, merge, parse_set, preset_path
+from gear_twin.progress import StageProgress
+from gear_twin.report import write_outputs
+from gear_twin.staging import check_writable, staged_dir
+from sim_checks import CheckSettings, save_report, validate
+from twin.export import export
+from twin.from_result import result_to_object
+from twin.settings import ExportSettings
+
+STAGES = ("inputs", "reconstruct", "export", "check", "report")
+
+
+@dataclass(frozen=True)
+class BuildSettings:
+    """Checks and report options of ``gear-twin build`` itself (preset table ``[build]``)."""
+
+    motion_tol: float = 0.02
+    """Pre-check: a depth point has moved when no point of the other state lies within this fraction
+    of the bounding diagonal."""
+    min_moved_frac: float = 0.005
+    """Pre-check: when fewer than this fraction of the points of either state moved, the capture shows
+    no motion (NoMotionError, before reconstruction)."""
+    preflight_points: int = 60000
+    """Depth points per state (seeded subsample) used by the motion pre-check."""
+    report_views: int = 3
+    """Input views per state shown in report.html."""
+    seed: int = 0
+    """Seed of the pre-check's subsample."""
+
+
+@dataclass(frozen=True)
+class Effective:
+    """Every stage's settings for one build, plus the flags that selected them."""
+
+    build: BuildSettings
+    pipeline: PipelineSettings
+    """Reconstruction settings (recon, init, em, mesh)."""
+    export: ExportSettings
+    """Asset export settings."""
+    check: CheckSettings
+    """Validation settings."""
+    run: dict = field(default_factory=dict)
+    """preset, sets, seed, num_parts, device."""
+
+    def sections(self) -> dict:
+        return {"build": dataclasses.asdict(self.build), **self.pipeline.to_dict(),
+                "export": dataclasses.asdict(self.export), "check": dataclasses.asdict(self.check)}
+
+
+@dataclass
+class Outcome:
+    """What a build produced (paths are final, after the move into place)."""
+
+    out_dir: str
+    urdf: str
+    passed: bool
+    failures: list
+    timings: dict
+    degraded: list
+    result: object = None
+    report: object = None
+
+
+def _seeded(st, seed):
+    if seed is not None and "seed" in {f.name for f in dataclasses.fields(st)}:
+        return dataclasses.replace(st, seed=int(seed))
+    return st
+
+
+def _check_device(device: str) -> None:
+    """--device: 'cpu' or 'cuda' (which must be usable by torch)."""
+    if device not in ("cpu", "cuda"):
+        raise InputError(f"--device must be cpu or cuda, got {device!r}")
+    if device == "cuda":
+        if not torch.cuda.is_available():
+            raise InputError("--device cuda: no CUDA device is available to torch (use --device cpu)")
+
+
+def pipeline_settings(preset: str | None = "fast", overrides: dict | None = None, seed: int | None = None) -> PipelineSettings:
+    """Settings from a preset (name or TOML path) plus ``--set``-style overrides ({section: {field: v}});
+    ``seed`` sets every stage's seed field that exists."""
+    table = merge(load_preset(preset) if preset else {}, overrides or {})
+    known = {"recon", "init", "em", "mesh", "export", "check"}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ValueError(f"unknown settings section(s) {unknown}; known: {sorted(known)}")
+    out = {}
+    for name, cls in (("recon", ReconSettings), ("init", InitSettings), ("em", EMSettings),
+                      ("mesh", MeshSettings)):
+        st = apply_overrides(cls(), table.get(name))
+        if seed is not None and "seed" in {f.name for f in dataclasses.fields(st)}:
+            st = dataclasses.replace(st, seed=int(seed))
+        out[name] = st
+    return PipelineSettings(**out)
+
+
+def resolve_settings(preset: Optional[str], sets: List[str], seed: Optional[int], num_parts: Optional[int],
+                     device: str) -> Effective:
+    """Preset tables + ``--set`` overrides -> every stage's frozen settings. Raises InputError."""
+    _check_device(device)
+    if num_parts is not None and num_parts < 1:
+        raise InputError(f"--num-parts must be >= 1, got {num_parts}")
+    try:
+        table = merge(load_preset(preset) if preset else {}, parse_set(sets or []))
+        build = _seeded(apply_overrides(BuildSettings(), table.pop("build", None)), seed)
+        pipe = pipeline_settings(None, {k: v for k, v in table.items() if k not in ("export", "check")}, seed)
+        pipe, device_notes = _device_pipeline(pipe, device)
+        exp = _seeded(apply_overrides(ExportSettings(), table.get("export")), seed)
+        chk = _seeded(apply_overrides(CheckSettings(), table.get("check")), seed)
+    except (ValueError, FileNotFoundError, TypeError) as e:
+        raise InputError(str(e)) from e
+    run = {"preset": preset, "preset_file": preset_path(preset) if preset else None, "sets": list(sets or []),
+           "seed": seed, "num_parts": num_parts, "device": device, "notes": device_notes}
+    return Effective(build, pipe, exp, chk, run)
+
+
+def _device_pipeline(pipe, device: str):
+    """Put ``device`` into every pipeline stage that has a ``device`` field; returns (settings, notes)
+    where notes name the stages that have none (they run on the CPU, recorded as a degradation)."""
+    changes, cpu_only = {}, []
+    for name in ("recon", "init", "em", "mesh"):
+        st = getattr(pipe, name)
+        if dataclasses.is_dataclass(st) and "device" in {f.name for f in dataclasses.fields(st)}:
+            changes[name] = dataclasses.replace(st, device=device)
+        else:
+            cpu_only.append(name)
+    notes = [f"--device {device}: stages {cpu_only} have no device setting and run on the CPU"] \
+        if device != "cpu" and cpu_only else []
+    return (dataclasses.replace(pipe, **changes) if changes else pipe), notes
+
+
+def _state_points(views, n: int, rng: np.random.Generator) -> np.ndarray:
+    """[M, 3] world points back-projected from every view's depth (seeded subsample of at most n)."""
+    pts = [cam.backproject(views.depth[i])[views.depth[i] > 0] for i, cam in enumerate(views.cameras)]
+    pts = np.concatenate(pts) if pts else np.zeros((0, 3))  # [M, 3]
+    if len(pts) > n:
+        pts = pts[rng.choice(len(pts), n, replace=False)]
+    return pts
+
+
+def motion_precheck(scene, s: BuildSettings) -> dict:
+    """Cheap test that the two states differ: the fraction of each state's depth points with no point
+    of the other state within ``motion_tol`` × diagonal. Raises NoMotionError when both are below
+    ``min_moved_frac``; returns the measured fractions."""
+    rng = np.random.default_rng(s.seed)
+    clouds = [_state_points(st.train, s.preflight_points, rng) for st in scene.states]
+    if min(len(c) for c in clouds) < 10:
+        return {"moved_frac": None, "note": "too few depth points for the motion pre-check"}
+    both = np.concatenate(clouds)  # [M0 + M1, 3]
+    tol = s.motion_tol * object_scale(both, trim=0.005)
+    frac = [float((cKDTree(clouds[1 - k]).query(clouds[k], distance_upper_bound=tol)[0] > tol).mean()) for k in (0, 1)]
+    info = {"moved_frac": {scene.states[k].name: round(frac[k], 5) for k in (0, 1)}, "tol": tol}
+    if max(frac) < s.min_moved_frac:
+        raise NoMotionError(
+            f"no motion between the states of {scene.root!r}: only {100 * frac[0]:.2f}% / {100 * frac[1]:.2f}% of the "
+            f"depth points of {scene.states[0].name!r} / {scene.states[1].name!r} lie farther than "
+            f"{s.motion_tol:g} x the object's size from the other state (need >= {100 * s.min_moved_frac:.2f}%). "
+            "Capture the object in two different articulation states.")
+    return info
+
+
+def check_parts(result, num_parts: Optional[int]) -> None:
+    """After reconstruction: no movable part -> NoMotionError; fewer than --num-parts -> NumPartsError."""
+    if not result.joints:
+        raise NoMotionError("reconstruction found no moving part between the two states "
+                            f"(degradations: {'; '.join(result.degraded) or 'none'})")
+    if num_parts is not None and len(result.joints) < num_parts:
+        raise NumPartsError(f"--num-parts {num_parts} but only {len(result.joints)} part(s) move between the "
+                            "states; pass a smaller --num-parts or omit it to estimate K")
+
+
+def _fix_check_paths(report, tmp: str, final: str):
+    """The check ran inside the temp folder: rewrite its paths to the final folder and re-save it."""
+    sub = lambda p: p.replace(tmp, final) if isinstance(p, str) else p  # noqa: E731
+    fixed = dataclasses.replace(report, asset=sub(report.asset), out_dir=sub(report.out_dir),
+                                reference=sub(report.reference))
+    save_report(fixed, os.path.join(tmp, "check"))
+    return fixed
+
+
+def _stage_reconstruct(scene, eff: Effective, tmp: str, prog: StageProgress):
+    prog.start("reconstruct", "surfels -> coarse init -> EM -> meshes")
+    rdir = os.path.join(tmp, "result")
+    os.makedirs(rdir)
+    result, meshes = reconstruct(scene, eff.pipeline, num_parts=eff.run["num_parts"], out_dir=rdir,
+                                 progress=lambda m: prog.say("reconstruct", m))
+    check_parts(result, eff.run["num_parts"])
+    save_result(result, rdir, meshes)
+    prog.done("reconstruct", f"{len(result.joints)} movable part(s): " + ", ".join(j.type for j in result.joints))
+    return result, rdir
+
+
+def _stage_export(result, rdir: str, eff: Effective, tmp: str, final: str, urdf_name: str, prog: StageProgress):
+    prog.start("export", "URDF + MJCF, collision, inertia")
+    obj = result_to_object(result, rdir, eff.export.limit_margin, eff.export.name)
+    obj = dataclasses.replace(obj, meta={**obj.meta, "result_dir": os.path.join(final, "result")})
+    paths = export(obj, tmp, eff.export, urdf_name=urdf_name)
+    prog.done("export", f"{len(obj.parts)} links, {len(obj.joints)} joints")
+    return paths
+
+
+def _stage_check(paths, obj_dir: str, rdir: str, eff: Effective, tmp: str, final: str, prog: StageProgress):
+    prog.start("check", "MuJoCo + PyBullet vs the capture")
+    report = validate(paths, obj_dir, eff.check, result=rdir, out_dir=os.path.join(tmp, "check"))
+    report = _fix_check_paths(report, tmp, final)
+    prog.done("check", "PASS" if report.passed else f"FAIL ({len(report.failures)} of {len(report.checks)} checks)")
+    return report
+
+
+def run_build(obj_dir: str, out: str, eff: Effective, overwrite: bool, console) -> Outcome:
+    """The whole build (see module doc). Raises InputError for unusable input before heavy work."""
+    if not out.endswith(".urdf") or os.path.basename(out) == ".urdf":
+        raise InputError(f"-o must name the URDF file to write (…/asset.urdf), got {out!r}")
+    final = check_writable(os.path.dirname(os.path.abspath(out)), overwrite)
+    cap, dst, cwd = os.path.realpath(obj_dir), os.path.realpath(final), os.path.realpath(os.getcwd())
+    if cap == dst or cap.startswith(dst + os.sep):
+        raise InputError(f"the output folder {final!r} holds the capture {obj_dir!r}; choose another -o")
+    if cwd == dst or cwd.startswith(dst + os.sep) or dst == os.path.dirname(dst):
+        raise InputError(f"the output folder {final!r} is the current folder (or holds it); the whole folder is "
+                         "written (and replaced with --overwrite): name a folder of its own, e.g. -o out/asset.urdf")
+    t0 = time.perf_counter()
+    with StageProgress(console) as prog:
+        prog.start("inputs", f"loading {obj_dir}")
+        scene = load_scene(obj_dir)
+        pre = motion_precheck(scene, eff.build)
+        prog.done("inputs", f"{sum(len(s.train) for s in scene.states)} train views, motion pre-check ok")
+        with staged_dir(final, overwrite) as tmp, logs.log_file(os.path.join(tmp, "build.log")):
+            result, rdir = _stage_reconstruct(scene, eff, tmp, prog)
+            paths = _stage_export(result, rdir, eff, tmp, final, os.path.basename(out), prog)
+            report = _stage_check(paths, obj_dir, rdir, eff, tmp, final, prog)
+            prog.start("report", "report.html")
+            degraded = list(dict.fromkeys(eff.run.get("notes", []) + list(result.degraded)
+                                          + list(paths.report.degraded)))
+            timings = {**prog.timings, "total_before_report": time.perf_counter() - t0}
+            outcome = Outcome(final, os.path.join(final, os.path.basename(out)), report.passed,
+                              [f"{c.group}:{c.name} {c.detail}".strip() for c in report.failures], timings, degraded,
+                              result, report)
+            write_outputs(tmp, scene, result, paths.report, report, eff, outcome, pre)
+            prog.done("report", "report.html")
+    outcome.timings.pop("total_before_report", None)
+    outcome.timings["report"] = prog.timings["report"]
+    outcome.timings["total"] = time.perf_counter() - t0
+    return outcome
+
+

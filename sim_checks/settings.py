@@ -1,0 +1,91 @@
+"""``CheckSettings``: thresholds and run parameters of ``sim_checks.validate`` (preset table ``[check]``,
+one sub-table per stage: ``[check.kinematics]``, ``[check.observed]``, ``[check.physics]``). Lengths are
+fractions of the asset's bounding diagonal at q = 0 ('rel').
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class KinematicsSettings:
+    """The kinematics / agreement stage: link motions vs the reference, servo drive from 'start' to 'end'."""
+
+    rot_tol_deg: float = 0.1
+    """Largest link rotation error (degrees) vs the reference motion, and between simulators."""
+    trans_tol: float = 1e-3
+    """Largest link-centre translation error vs the reference motion and between simulators (rel). The
+    reference is the result's joint motion (reconstruction projects each part's motion onto its 1-DoF
+    joint and records the residual screw in the result's evidence), so this measures the export alone."""
+    ramp_s: float = 1.0
+    """Seconds over which servo targets move from the 'start' to the 'end' value."""
+    settle_s: float = 1.0
+    """Seconds the servos then hold the 'end' value before poses are read."""
+    servo_hz: float = 25.0
+    """MuJoCo servo natural frequency (Hz); gains kp = M ω², kv = 2 M ω from each joint's inertia."""
+
+
+@dataclass(frozen=True)
+class ObservedSettings:
+    """The observed stage: the asset rendered from the capture's cameras vs the captured views."""
+
+    iou_min: float = 0.95
+    """Smallest mean silhouette IoU (simulated vs observed foreground) per state."""
+    depth_tol: float = 0.01
+    """Largest mean |simulated - observed depth| per state, over pixels both see (rel); also per part."""
+    depth_edge_px: int = 1
+    """Depth errors skip pixels within this many pixels of a simulated depth discontinuity or of the
+    simulated silhouette's border, where a sub-pixel camera error makes the difference meaningless (0 = none)."""
+    depth_edge_slope: float = 4.0
+    """A depth discontinuity is a depth range inside that window above this many times the window's width at
+    that depth (surfaces steeper than atan(4) = 76 deg to the image plane count as edges)."""
+    views: str = "all"
+    """Observed views to compare: 'train', 'test' or 'all'."""
+    max_views: int = 0
+    """Use at most this many views per state, evenly spaced (0 = all)."""
+    render_scale: float = 1.0
+    """Resolution factor for the comparison (observations are resized by area averaging)."""
+    images_per_state: int = 3
+    """Side-by-side PNGs written per state (the views with the lowest IoU)."""
+
+
+@dataclass(frozen=True)
+class PhysicsSettings:
+    """The physics sanity stage: free and random-target runs in both simulators, penetration at rest."""
+
+    sim_seconds: float = 10.0
+    """Length of each physics sanity run (free, then random targets), simulated seconds."""
+    target_period_s: float = 1.0
+    """Random-target runs pick a new target every this many seconds (ramped over half of it)."""
+    random_servo_hz: float = 2.0
+    """Servo natural frequency (Hz) for the random-target run (a gentle, robot-like servo)."""
+    max_speed_rad: float = 50.0
+    """Largest revolute joint speed (rad/s) before a run counts as an explosion."""
+    max_speed_rel: float = 20.0
+    """Largest prismatic joint speed (diagonals/s) before a run counts as an explosion."""
+    limit_tol: float = 0.02
+    """Allowed excursion beyond a joint limit during physics runs, as a fraction of the joint's range."""
+    penetration_tol: float = 0.01
+    """Deepest allowed penetration between non-adjacent links at the observed states (rel)."""
+
+
+@dataclass(frozen=True)
+class CheckSettings:
+    """Thresholds and run parameters of ``validate`` (preset table ``[check]``): one group per stage, plus
+    the simulator settings every stage shares."""
+
+    kinematics: KinematicsSettings = field(default_factory=KinematicsSettings)
+    """Kinematics / agreement tolerances and the servo drive."""
+    observed: ObservedSettings = field(default_factory=ObservedSettings)
+    """Which views are compared, at what resolution, against which thresholds."""
+    physics: PhysicsSettings = field(default_factory=PhysicsSettings)
+    """Physics sanity runs and their bounds."""
+    gravity_feedforward: bool = True
+    """Add the gravity/Coriolis bias to the MuJoCo servo set-point (without it a servo sags by bias / kp);
+    both the kinematics drive and the random-target run."""
+    pybullet_force_scale: float = 1.0
+    """PyBullet POSITION_CONTROL force = this × the URDF effort limit (kinematics drive and random targets)."""
+    pybullet_timestep: float = 1.0 / 240.0
+    """PyBullet time step (s); MuJoCo uses the asset's own."""
+    seed: int = 0
+    """Seed of the random joint targets."""
