@@ -156,10 +156,21 @@ def _to_views(cams, results, noise: NoiseSettings, s: SynthSettings, diag: float
                  regions=np.stack(regions) if s.regions else None, names=tuple(f"{i:04d}" for i in range(len(cams))))
 
 
+def moving_parts(obj) -> list[int]:
+    """Indices of the parts that move between the states (their joint, or one above them, takes different
+    values), in part order: the GT's dynamic parts. A movable part that stays put is a joint of the model
+    (a real door) but static in gt/: it is not in trans.json and belongs to the static mesh."""
+    def moves(i: int) -> bool:
+        j = obj.joint_of(i)
+        return j is not None and (len({j.state_values[s] for s in obj.states}) > 1 or moves(j.parent))
+
+    return [i for i in range(1, len(obj.parts)) if moves(i)]
+
+
 def gt_joints(obj) -> list:
-    """GTJoint per movable part, in part order (movable part i = child i)."""
+    """GTJoint per moving part (``moving_parts``), in part order (GT joint k moves dynamic part k + 1)."""
     out = []
-    for i in range(1, len(obj.parts)):
+    for i in moving_parts(obj):
         j = obj.joint_of(i)
         out.append(GTJoint(j.type, tuple(float(x) for x in j.axis), tuple(float(x) for x in j.origin),
                            float(j.state_values["start"]), float(j.state_values["end"])))
@@ -167,7 +178,9 @@ def gt_joints(obj) -> list:
 
 
 def gt_meshes(obj) -> dict[str, list]:
-    """State -> [static, dynamic_1..K] plain (merged, untextured) meshes posed in that state."""
+    """State -> [static, dynamic_1..K] plain (merged, untextured) meshes posed in that state; static is the
+    base together with every part that does not move (``moving_parts``)."""
+    dynamic = moving_parts(obj)
     out = {}
     for state in obj.states:
         meshes = []
@@ -175,7 +188,9 @@ def gt_meshes(obj) -> dict[str, list]:
             g = trimesh.Trimesh(m.vertices, m.faces, process=False)
             g.merge_vertices(merge_tex=True, merge_norm=True)
             meshes.append(g)
-        out[state] = meshes
+        still = [m for i, m in enumerate(meshes) if i not in dynamic]
+        static = still[0] if len(still) == 1 else trimesh.util.concatenate(still)
+        out[state] = [static] + [meshes[i] for i in dynamic]
     return out
 
 
@@ -221,7 +236,8 @@ def synthesize(name_or_obj, out_dir: str, settings: SynthSettings = SynthSetting
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     timings["total"] = time.perf_counter() - t0
-    info = {"object": obj.name, "meta": obj.meta, "parts": [p.name for p in obj.parts],
+    info = {"object": obj.name, "family": obj.meta.get("family"), "meta": obj.meta, "parts": [p.name for p in obj.parts],
+            "gt_dynamic_parts": [obj.parts[i].name for i in moving_parts(obj)],
             "joints": [{"name": j.name, "type": j.type, "child": j.child, "state_values": j.state_values}
                        for j in obj.joints],
             "diagonal": diag, "camera_distance": cam_dist, "center": center.tolist(),
