@@ -25,7 +25,8 @@ $(VENV)/.installed: pyproject.toml $(BIN)/python
 	$(MAKE) sysdeps
 	@# torch first: a bare torch requirement would pull a multi-GB CUDA build
 	$(BIN)/pip install -q "$(TORCH_PIN)"
-	$(BIN)/pip install -q -e ".[dev]"
+	@# batch: Ray, for gear-twin batch --ray (its tests run in the default suite)
+	$(BIN)/pip install -q -e ".[dev,batch]"
 	touch $@
 
 install: $(VENV)/.installed
