@@ -13,9 +13,11 @@ and make sure that module is imported by gear_twin/cli/__init__.py (every comman
 from __future__ import annotations
 
 import os
+from typing import List, Optional
 
 import typer
 
+from gear_twin.bench.options import SuiteOptions
 from gear_twin.cli.app import QUIET, VERBOSE, app, setup_logging
 
 bench_app = typer.Typer(help="Benchmarks: print timing / memory tables.", no_args_is_help=True)
@@ -65,3 +67,40 @@ def bench_render_cmd(
                 b = bench_render(n, r, name, repeats=repeats, device=device)
                 typer.echo(f"{b.backend:8} {n:8d} {r:5d} {b.forward_ms:9.1f} {b.backward_ms:9.1f} {b.total_ms:11.1f} "
                            f"{b.cpu_ms:8.1f} {b.peak_mb:8.1f} {b.coverage:6.2f}")
+
+
+_S = SuiteOptions()
+
+
+@bench_app.command("suite")
+def bench_suite_cmd(
+    out: str = typer.Option(..., "-o", "--out", help="Output folder (captures/, builds/, suite.md, suite.json)."),
+    split: str = typer.Option(_S.split, "--split", help="dev (tune on it) | test (report only)."),
+    n: int = typer.Option(_S.n, "--n", help="Objects, spread evenly over the families."),
+    families: Optional[List[str]] = typer.Option(None, "--families", help="Families to draw from (repeatable; default all)."),
+    objects: Optional[List[str]] = typer.Option(None, "--objects", help="Score existing capture folders instead (repeatable)."),
+    noise: str = typer.Option(_S.noise, "--noise", help="Capture noise: none | realistic (robustness bounds)."),
+    preset: str = typer.Option(_S.preset, "--preset", help="Build preset."),
+    set_: Optional[List[str]] = typer.Option(None, "--set", help="Extra --set flag for every build (repeatable)."),
+    synth_arg: Optional[List[str]] = typer.Option(None, "--synth-arg", help="Extra gear-twin synth flag, e.g. --synth-arg=--res=128."),
+    jobs: int = typer.Option(_S.jobs, "-j", "--jobs", help="Objects built at once."),
+    ray: Optional[str] = typer.Option(_S.ray, "--ray", help="Build as Ray tasks: local | auto | ADDRESS."),
+    overwrite: bool = typer.Option(_S.overwrite, "--overwrite", help="Rebuild objects that already have a build."),
+    verbose: bool = VERBOSE,
+    quiet: bool = QUIET,
+):
+    """Synthesize a split of the random families, build each with the defaults, score it: one table."""
+    setup_logging(verbose, quiet)
+    from gear_twin.bench.suite import run_suite  # slow: the build machinery and metrics
+
+    o = SuiteOptions(split=split, n=n, families=tuple(families) if families else None, objects=tuple(objects or ()),
+                     noise=noise, preset=preset, sets=tuple(set_ or ()), synth_args=tuple(synth_arg or ()), jobs=jobs,
+                     ray=ray, overwrite=overwrite)
+    try:
+        run = run_suite(o, out, say=typer.echo)
+    except ValueError as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from e
+    s = run.summary
+    typer.echo(f"success {s['success']}% of {s['scored']} (single {s['success_single']}%, 2+ {s['success_multi']}%); "
+               f"check agrees {s['check_agreement']}%; wrote {os.path.join(out, 'suite.md')}")
