@@ -238,3 +238,52 @@ def test_split_landing_where_its_part_already_lands_is_rejected(scale):
     slid_bad = Hypothesis(0, slide, np.r_[np.full(n, viol), np.full(n, sup)], np.where(cov >= n, cov, -1), "slide")
     sel = select_parts([turn_bad, slid_bad], ident, centers, grid, s)
     assert sorted(p.source for p in sel.parts) == ["slide", "turn"]
+
+
+@pytest.mark.parametrize("scale", [0.3, 3.0])
+def test_a_hinge_joins_the_part_to_the_static_body(scale):
+    """A bottom-hinged door (a plate in front of a box body) also fits its depth as the opposite turn about a
+    line in front of the body, through free space. With the part's points, ``hinge_ok`` keeps only hinges
+    whose line runs along the part near the static body (and any line near the object without them)."""
+    from types import SimpleNamespace
+
+    from gear.init.hypotheses import hinge_ok, near_object
+
+    g = 0.01 * scale
+    grid = voxels.VoxelGrid(np.full(3, -0.5 * scale), g, (100, 100, 100))
+    body = np.zeros(grid.shape, bool)
+    body[30:70, 50:70, 30:70] = True  # the carcass, front face at y index 50
+    door = np.zeros(grid.shape, bool)
+    door[30:70, 47:49, 30:70] = True  # the closed door just in front of it
+    ctx = SimpleNamespace(settings=InitSettings(), grid=grid, near_object=near_object(body | door, 2),
+                          near_static=near_object(body, 2))
+    pts = grid.origin + (np.argwhere(door) + 0.5) * g  # [n, 3]
+    x = np.array([1.0, 0.0, 0.0])
+    at_body = grid.origin + np.array([0.0, 49.0, 30.0]) * g  # the door's bottom edge at the carcass
+    in_front = grid.origin + np.array([0.0, 45.0, 30.0]) * g  # in front of the door, off the body
+    assert hinge_ok(ctx, rotation_about_line(x, at_body, np.radians(60.0)), pts)
+    assert not hinge_ok(ctx, rotation_about_line(x, in_front, np.radians(-120.0)), pts)
+    assert hinge_ok(ctx, rotation_about_line(x, in_front, np.radians(-120.0)))  # the old test: near the object
+    assert hinge_ok(ctx, np.eye(4), pts)  # no turn: no hinge to test
+
+
+def test_axis_slides_scan_every_length_along_the_object_axes():
+    """The exhaustive 1-D slide scan finds a narrow minimum of the score (a drawer's own slide, which a
+    coarse search over all translations can miss) along one of the object's axes, in either sense."""
+    from types import SimpleNamespace
+
+    from gear.init.hypotheses import axis_slides
+
+    g = 0.01
+    grid = voxels.VoxelGrid(np.full(3, -0.5), g, (100, 100, 100))
+    ctx = SimpleNamespace(settings=InitSettings(), grid=grid, axes=[np.eye(3)[i] for i in range(3)])
+    true = np.array([0.0, -0.235, 0.0])
+
+    def score(T):  # a narrow well at the true slide, a wide shallow one elsewhere
+        t = T[:3, 3]
+        return -10.0 * np.exp(-np.sum((t - true) ** 2) / (2 * g ** 2)) - np.exp(-np.sum((t - [0.3, 0, 0]) ** 2) / 0.1)
+
+    best = axis_slides(ctx, score, 2)
+    assert len(best) == 2 and np.allclose(best[0][:3, :3], np.eye(3))
+    assert np.linalg.norm(best[0][:3, 3] - true) <= 0.5 * g
+    assert axis_slides(ctx, score, 0) == []

@@ -259,7 +259,8 @@ def _context(grid: voxels.VoxelGrid, occ: list[np.ndarray], dyn_o: np.ndarray, f
     both[ok] = both_occ[st_idx[ok, 0], st_idx[ok, 1], st_idx[ok, 2]]
     tree = cKDTree(pts_static[both]) if both.sum() >= 10 else None
     return hyp.SearchContext(grid, cg, w, registration.rotation_set(axes, s.search.rotation_step_deg), other, target,
-                             hyp.near_object(occ[0] | occ[1], s.search.hinge_max_dist), s, tree, axes, support)
+                             hyp.near_object(occ[0] | occ[1], s.search.hinge_max_dist), s, tree, axes, support,
+                             hyp.near_object(both_occ, s.search.hinge_max_dist) if s.search.hinge_at_body else None)
 
 
 def _assemble(canon: int, inverse: np.ndarray, clusters: list[DynamicCluster], sel: Selection, v: float, ev: dict,

@@ -42,6 +42,8 @@ class SearchContext:
     """[3] candidate joint axis directions (world + the static body's principal axes)."""
     colour_support: colour.ColourSupport | None = field(default=None, repr=False)
     """The other state's colour-gated support when both states have colours."""
+    near_static: np.ndarray | None = field(default=None, repr=False)
+    """[X, Y, Z] bool: fine voxels within the hinge distance of the static body (occupied in both states)."""
 
 
 @dataclass(frozen=True)
@@ -73,16 +75,25 @@ def overlap_weights(occ_o: np.ndarray, dyn_o: np.ndarray, both: np.ndarray, free
     return w
 
 
-def hinge_ok(ctx: SearchContext, T: np.ndarray) -> bool:
-    """False for a revolute motion whose axis line passes nowhere near the observed object."""
+def hinge_ok(ctx: SearchContext, T: np.ndarray, pts: np.ndarray | None = None) -> bool:
+    """False for a revolute motion whose axis line passes nowhere near the observed object; with the part's
+    points ``pts`` [n, 3], the line must pass near the static body (voxels occupied in both states, grown
+    by ``search.hinge_max_dist``) where it runs alongside the part: a hinge joins the part to the body.
+    (A bottom-hinged door also fits the depth as a turn of 180° minus its angle about a line in front of
+    the body, which lays the slab onto the same plane flipped; that line runs through free space.)"""
     s = ctx.settings
     if _degrees(T) < s.prismatic_below_deg:
         return True
     g = joint_from_transform(T, ctx.grid.origin + 0.5 * ctx.grid.size * np.asarray(ctx.grid.shape), 0.0)
-    n = int(np.linalg.norm(np.asarray(ctx.grid.shape))) * 2
-    ts = (np.arange(-n, n + 1) * 0.5) * ctx.grid.size
-    samples = g.origin + ts[:, None] * g.axis
-    return bool(ctx.grid.lookup(ctx.near_object, samples, outside=False).any())
+    step = 0.5 * ctx.grid.size
+    if pts is None or ctx.near_static is None:
+        n = int(np.linalg.norm(np.asarray(ctx.grid.shape))) * 2
+        samples = g.origin + ((np.arange(-n, n + 1) * step)[:, None]) * g.axis
+        return bool(ctx.grid.lookup(ctx.near_object, samples, outside=False).any())
+    t = (pts - g.origin) @ g.axis  # [n] positions of the part along the axis
+    lo, hi = float(t.min()) - 2.0 * ctx.grid.size, float(t.max()) + 2.0 * ctx.grid.size
+    samples = g.origin + np.arange(lo, hi + step, step)[:, None] * g.axis
+    return bool(ctx.grid.lookup(ctx.near_static, samples, outside=False).any())
 
 
 def near_object(occ_any: np.ndarray, radius: int) -> np.ndarray:
@@ -122,6 +133,7 @@ def hypotheses(ctx: SearchContext, ci: int, search: ClusterPoints, full: Cluster
         cost, covers = scoring.evaluate(T, search, ctx.other, ctx.grid, s.support, s.costs)
         return float(cost.sum()) - s.costs.coverage_bonus * len(np.unique(covers[covers >= 0]))
 
+    found += [Motion(T, "axis-slide") for T in axis_slides(ctx, score, sr.axis_slides)]
     out = []
     for m in found:
         variants = _variants(ctx, m, score, pts, raw)
@@ -135,6 +147,33 @@ def hypotheses(ctx: SearchContext, ci: int, search: ClusterPoints, full: Cluster
             covers = np.where(hit, -1, covers)
         out.append(Hypothesis(ci, best.T, cost, covers, best.source))
     return out
+
+
+def axis_slides(ctx: SearchContext, score, n: int) -> list[np.ndarray]:
+    """The ``n`` best pure translations along the object's own axes (``ctx.axes``, both senses), by an
+    exhaustive 1-D scan of the exact score in half-voxel steps up to the object's size. Furniture slides
+    along its body's axes; the coarse FFT search, over all translations at once and on colour-gated,
+    blurred weights, can prefer landing a drawer front on a neighbour's identical front (static surface)
+    to its own slide, which then never gets polished."""
+    if n <= 0 or not ctx.axes:
+        return []
+    v = ctx.grid.size
+    reach = float(np.linalg.norm(np.asarray(ctx.grid.shape))) * v / (1.0 + 2.0 * ctx.settings.grid.pad_frac)
+    ts = np.arange(1, int(reach / (0.5 * v)) + 1) * 0.5 * v  # [m] slide lengths
+    best = []
+    for a in ctx.axes:
+        for sign in (1.0, -1.0):
+            sc = np.array([score(_shift(sign * t * a)) for t in ts])  # [m]
+            k = int(np.argmin(sc))
+            best.append((float(sc[k]), _shift(sign * ts[k] * a)))
+    best.sort(key=lambda x: x[0])
+    return [T for _, T in best[:n]]
+
+
+def _shift(t: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = t
+    return T
 
 
 def _variants(ctx: SearchContext, m: Motion, score, pts: np.ndarray, raw: np.ndarray) -> list[Motion]:
@@ -164,7 +203,7 @@ def _variants(ctx: SearchContext, m: Motion, score, pts: np.ndarray, raw: np.nda
         variants.append(Motion(local_search(snap, score, v), mv.source + "+snap"))
     # a small rotation is read as a prismatic joint, so it competes as the slide it will become
     # (a few-degree tilt can lay two flush fronts at different depths onto one plane)
-    return [mv for mv in variants if hinge_ok(ctx, mv.T) and not 0 < _degrees(mv.T) < s.prismatic_below_deg]
+    return [mv for mv in variants if hinge_ok(ctx, mv.T, pts) and not 0 < _degrees(mv.T) < s.prismatic_below_deg]
 
 
 def revolute_projection(T: np.ndarray, prismatic_below_deg: float) -> np.ndarray:

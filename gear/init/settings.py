@@ -54,10 +54,16 @@ class SearchSettings:
     """Distinct rotation hypotheses per component refined by ICP and scored."""
     translation_peaks: int = 4
     """Distinct pure-translation hypotheses per component (rotation = identity)."""
+    axis_slides: int = 2
+    """Pure translations along the object's own axes, from an exhaustive 1-D scan of the exact score, added
+    to the candidates of every cluster (the best this many over all axes; 0 = none)."""
     axis_snap_deg: float = 15.0
     """Hypotheses whose joint axis is this close to a world / body axis are also tried snapped to it."""
     hinge_max_dist: int = 3
     """A revolute hypothesis's axis must pass within this many voxels of an observed point."""
+    hinge_at_body: bool = True
+    """... and, where it runs alongside the part, within that distance of the static body (voxels occupied
+    in both states): a hinge joins the part to the body (see gear.init.hypotheses.hinge_ok)."""
     planar_aspect: float = 3.0
     """PCA aspect ratio above which a component is planar (seed: 3)."""
 
