@@ -154,8 +154,8 @@ def _box(b: Builder) -> None:
                    box([-W / 2 + tw, D / 2 - tw, tw], [W / 2 - tw, D / 2, H])])
     zh = H + g
     items = [box([-W / 2 - o, -D / 2 - o, zh], [W / 2 + o, D / 2 + o, zh + tl])]
-    items += handle(st, [0.0, -D / 2 - o + 0.045, zh + tl], EX, float(np.clip(0.3 * W, 0.06, 0.2)), normal=EZ)
-    i = b.part("lid", items)
+    hs, grip = handle(st, [0.0, -D / 2 - o + 0.045, zh + tl], EX, float(np.clip(0.3 * W, 0.06, 0.2)), normal=EZ)
+    i = b.part("lid", items + hs, grasps=[grip])
     b.revolute("lid_hinge", i, -EX, [0.0, D / 2 + o, zh], math.radians(rng.uniform(70, 180)), math.pi)
 
 
@@ -170,13 +170,13 @@ def _chest(b: Builder) -> None:
             box([-W / 2 + tw, D / 2 - tw, tw], [W / 2 - tw, D / 2, H])]
     if bool(b.pick("side_handles", bool(rng.random() < 0.5))) and st.handle in ("bar", "knob"):
         for sx in (-1.0, 1.0):
-            base += handle(st, [sx * W / 2, 0.0, 0.7 * H], EY, float(np.clip(0.4 * D, 0.08, 0.2)), normal=sx * EX)
+            base += handle(st, [sx * W / 2, 0.0, 0.7 * H], EY, float(np.clip(0.4 * D, 0.08, 0.2)), normal=sx * EX)[0]
     b.base.extend(base)
     zh, tt = H + g, min(tw, hl / 3)
     items = [box([-W / 2, -D / 2, zh + hl - tt], [W / 2, D / 2, zh + hl]),  # top
              box([-W / 2, -D / 2, zh], [-W / 2 + tw, D / 2, zh + hl - tt]), box([W / 2 - tw, -D / 2, zh], [W / 2, D / 2, zh + hl - tt]),
              box([-W / 2 + tw, -D / 2, zh], [W / 2 - tw, -D / 2 + tw, zh + hl - tt]),
              box([-W / 2 + tw, D / 2 - tw, zh], [W / 2 - tw, D / 2, zh + hl - tt])]  # skirt
-    items += handle(st, [0.0, -D / 2, zh + 0.5 * hl], EX, float(np.clip(0.25 * W, 0.08, 0.25)))
-    i = b.part("lid", items)
+    hs, grip = handle(st, [0.0, -D / 2, zh + 0.5 * hl], EX, float(np.clip(0.25 * W, 0.08, 0.25)))
+    i = b.part("lid", items + hs, grasps=[grip])
     b.revolute("lid_hinge", i, -EX, [0.0, D / 2, zh], math.radians(rng.uniform(60, 105)), math.radians(110))

@@ -45,11 +45,10 @@ def drawer(b: Builder, name: str, slot, front, yf: float, depth: float, pull: fl
     if st.handle == "recessed":
         zc = fz1 - max(0.02, 0.15 * h)
     if st.handle == "knob" and w > 0.6:
-        for xc in (fx0 + 0.25 * w, fx1 - 0.25 * w):
-            items += handle(st, [xc, y_face, zc], EX, 0.0)
+        made = [handle(st, [xc, y_face, zc], EX, 0.0) for xc in (fx0 + 0.25 * w, fx1 - 0.25 * w)]
     else:
-        items += handle(st, [0.5 * (fx0 + fx1), y_face, zc], EX, float(np.clip(0.4 * w, 0.08, 0.35)))
-    i = b.part(name, items)
+        made = [handle(st, [0.5 * (fx0 + fx1), y_face, zc], EX, float(np.clip(0.4 * w, 0.08, 0.35)))]
+    i = b.part(name, items + [it for hs, _ in made for it in hs], grasps=[g for _, g in made])
     b.prismatic(f"{name}_slide", i, -EY, pull, max(0.8 * depth, pull))
     return i
 
@@ -79,11 +78,11 @@ def side_door(b: Builder, name: str, x0, x1, z0, z1, yf: float, hinge: str, open
         items.append((box([x0 + m, y_face - 0.0005, z0 + m], [x1 - m, y_face + 0.003, z1 - m]), "glass"))
     e = handle_reach(st) + float(np.clip(0.08 * w, 0.025, 0.06))  # handle centre to the free edge
     xh, xf = (x1, x0 + e) if hinge == "right" else (x0, x1 - e)
-    items += handle(st, [xf, y_face, _door_handle_z(z0, z1)], EZ, float(np.clip(0.3 * h, 0.08, 0.4)))
+    hs, grip = handle(st, [xf, y_face, _door_handle_z(z0, z1)], EZ, float(np.clip(0.3 * h, 0.08, 0.4)))
     if inset:
         cap = inset_cap(st, abs(xh - xf) - handle_reach(st))
         open_rad, hi = min(open_rad, cap), min(max(hi, open_rad), cap)
-    i = b.part(name, items)
+    i = b.part(name, items + hs, grasps=[grip])
     b.revolute(f"{name}_hinge", i, EZ if hinge == "right" else -EZ, [xh, y_pivot, z0], open_rad, max(hi, open_rad))
     return i
 
@@ -106,8 +105,8 @@ def flap(b: Builder, name: str, x0, x1, z0, z1, yf: float, open_rad: float, glas
     if glass:
         m = 0.15 * min(x1 - x0, z1 - z0)
         items.append((box([x0 + m, yface - 0.0005, z0 + m], [x1 - m, yface + 0.003, z1 - m]), "glass"))
-    items += handle(st, [0.5 * (x0 + x1), yface, z0 + handle_reach(st) + 0.03], EX, float(np.clip(0.4 * (x1 - x0), 0.08, 0.35)))
-    i = b.part(name, items)
+    hs, grip = handle(st, [0.5 * (x0 + x1), yface, z0 + handle_reach(st) + 0.03], EX, float(np.clip(0.4 * (x1 - x0), 0.08, 0.35)))
+    i = b.part(name, items + hs, grasps=[grip])
     b.revolute(f"{name}_hinge", i, -EX, [0.0, yb, z1], open_rad, max(open_rad, math.radians(90.0)))
     return i
 
@@ -130,8 +129,8 @@ def drop_door(b: Builder, name: str, x0, x1, z0, z1, yf: float, open_rad: float,
         m = 0.15 * min(x1 - x0, z1 - z0)
         items.append((box([x0 + m, yface - 0.0005, z0 + m], [x1 - m, yface + 0.003, z1 - 1.6 * m]), "glass"))
     zh = z1 - handle_reach(st) - 0.035
-    items += handle(st, [0.5 * (x0 + x1), yface, zh], EX, float(np.clip(0.6 * (x1 - x0), 0.1, 0.5)))
-    i = b.part(name, items)
+    hs, grip = handle(st, [0.5 * (x0 + x1), yface, zh], EX, float(np.clip(0.6 * (x1 - x0), 0.1, 0.5)))
+    i = b.part(name, items + hs, grasps=[grip])
     b.revolute(f"{name}_hinge", i, EX, [0.0, yb, z0], open_rad, math.radians(90.0))
     return i
 
@@ -145,7 +144,7 @@ def sliding_panel(b: Builder, name: str, x0, x1, z0, z1, y0, y1, direction: floa
     xe = x0 + 0.1 * w if direction > 0 else x1 - 0.1 * w
     xe = float(np.clip(xe, x0 + 0.04, x1 - 0.04))
     items = [box([x0, y0, z0], [x1, y1, z1])]
-    items += handle(st, [xe, y0, 0.5 * (z0 + z1)], EZ, float(np.clip(0.3 * (z1 - z0), 0.08, 0.35)), kind=handle_kind)
-    i = b.part(name, items)
+    hs, grip = handle(st, [xe, y0, 0.5 * (z0 + z1)], EZ, float(np.clip(0.3 * (z1 - z0), 0.08, 0.35)), kind=handle_kind)
+    i = b.part(name, items + hs, grasps=[grip])
     b.prismatic(f"{name}_slide", i, EX if direction > 0 else -EX, travel, max(hi, travel))
     return i

@@ -5,7 +5,8 @@ joints and decides which movable parts stay put, handles, bases (plinth / legs) 
 All lengths are metres, in the frame of ``benchgen.procedural``: z up, front faces -y, bottom on z = 0.
 A part is a list of closed solids (``procedural.box`` / ``procedural.cylinder``); an item may be a
 ``(solid, accent)`` pair, where accent names a flat colour of the style ('handle', 'groove', 'glass')
-instead of the part's texture (``textures.textured_mesh`` accents).
+instead of the part's texture (``textures.textured_mesh`` accents). ``handle`` also returns the handle's
+grasp (``benchgen.grasps``), which the builder puts on the part (``Part.handle``) and in ``meta['handles']``.
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from benchgen.grasps import TrueHandle, grasp, record, scaled
 from benchgen.procedural import EX, EY, EZ, box, cylinder
 from benchgen.textures import SURFACES, surface_colour, surface_texture, textured_mesh
 from twin.model import ArticulatedObject, Joint, Part
@@ -79,9 +81,10 @@ def draw_style(rng: np.random.Generator, body: str | None = None, handle: str | 
                              "groove": (0.03, 0.03, 0.035), "glass": (0.05, 0.06, 0.08)})
 
 
-def handle(st: Style, c, along, length: float, normal=-EY, kind: str | None = None) -> list:
-    """Handle items on a face: ``c`` [3] is the face point at the handle centre, ``normal`` the face's
-    outward direction, ``along`` the bar / groove direction (in the face). ``kind`` overrides the style's."""
+def handle(st: Style, c, along, length: float, normal=-EY, kind: str | None = None) -> tuple[list, TrueHandle]:
+    """Handle items on a face and the handle's grasp: ``c`` [3] is the face point at the handle centre,
+    ``normal`` the face's outward direction, ``along`` the bar / groove direction (in the face). ``kind``
+    overrides the style's; 'none' makes no items, its grasp is the face point ``c``."""
     kind = kind or st.handle
     c, a, n = (np.asarray(v, float) for v in (c, along, normal))
     across = np.cross(n, a)
@@ -91,16 +94,17 @@ def handle(st: Style, c, along, length: float, normal=-EY, kind: str | None = No
         bar = cylinder(mid, th / 2, L, a, 16) if st.bar_round else _obox(mid, L / 2 * a + th / 2 * across + th / 2 * n)
         posts = [_obox(c + s * 0.4 * L * a + (off - th) / 2 * n - 0.0005 * n,
                        0.4 * th * (a + across) + ((off - th) / 2 + 0.0005) * n) for s in (-1.0, 1.0)]
-        return [(bar, "handle")] + [(p, "handle") for p in posts]
+        return [(bar, "handle")] + [(p, "handle") for p in posts], grasp(mid, n, a, th, L, off, kind)
     if kind == "knob":
         r, ln = st.knob_r, st.knob_len
         neck = cylinder(c + (0.3 * ln - 0.0005) * n, 0.45 * r, 0.6 * ln + 0.001, n, 16)
         head = cylinder(c + 0.8 * ln * n, r, 0.4 * ln, n, 24)
-        return [(neck, "handle"), (head, "handle")]
+        return [(neck, "handle"), (head, "handle")], grasp(c + 0.8 * ln * n, n, a, 2 * r, 2 * r, ln, kind)
     if kind == "recessed":
         w = 0.022
-        return [(_obox(c - 0.00175 * n, length / 2 * a + w / 2 * across + 0.00225 * n), "groove")]  # 0.5 mm proud
-    return []
+        groove = _obox(c - 0.00175 * n, length / 2 * a + w / 2 * across + 0.00225 * n)  # 0.5 mm proud
+        return [(groove, "groove")], grasp(c, n, a, w, length, 0.0005, kind)
+    return [], grasp(c, n, a, 0.0, length, 0.0, "none")
 
 
 def handle_reach(st: Style) -> float:
@@ -152,6 +156,8 @@ class Builder:
         """Items of the static base (part 0, body material): the families extend it."""
         self.parts: list[tuple[str, list, str]] = [("base", self.base, "body")]
         self.joints: list[dict] = []
+        self.grasps: dict[int, list[TrueHandle]] = {}
+        """Part index -> its true handles (``handle``'s grasps), in metres before ``scale``."""
         self.params: dict = {}
 
     def pick(self, name: str, drawn):
@@ -174,10 +180,12 @@ class Builder:
         self.style = replace(self.style, body=self.opts.get("material", body),
                              front=self.opts.get("front_material", front), handle=self.opts.get("handle", kind))
 
-    def part(self, name: str, items: list, finish: str = "front") -> int:
+    def part(self, name: str, items: list, finish: str = "front", grasps: list[TrueHandle] = ()) -> int:
         """Add a part made of ``items`` (solids or (solid, accent) pairs) with the style's ``finish``
-        ('body' | 'front') material; returns its index."""
+        ('body' | 'front') material and its true handles; returns its index."""
         self.parts.append((name, items, finish))
+        if grasps:
+            self.grasps[len(self.parts) - 1] = list(grasps)
         return len(self.parts) - 1
 
     def revolute(self, name: str, child: int, axis, origin, open_value: float, hi: float, start=None):
@@ -216,14 +224,17 @@ class Builder:
         finishes = {k: surface_colour(tex_rng, getattr(st, k)) for k in ("body", "front")}
         accent_names = list(ACCENTS)
         accent_rgb = [st.accent_rgb[a] for a in accent_names]
-        parts = []
-        for name, items, finish in self.parts:
+        parts, handles = [], {}
+        for i, (name, items, finish) in enumerate(self.parts):
             rgb, contrast = finishes[finish]
             shade = float(tex_rng.uniform(0.96, 1.04))
             img = surface_texture(tex_rng, getattr(st, finish), np.clip(rgb * shade, 0, 1), contrast)
             solids = [_scaled(_solid(it), s) for it in items]
             accent = [accent_names.index(it[1]) if isinstance(it, tuple) else -1 for it in items]
-            parts.append(Part(name, textured_mesh(solids, img, accent, accent_rgb)))
+            grips = [scaled(g, s) for g in self.grasps.get(i, ())]
+            handles.update({name: [record(g) for g in grips]} if grips else {})
+            parts.append(Part(name, textured_mesh(solids, img, accent, accent_rgb),
+                              handle=grips[0].handle if grips else None))
         joints = []
         for j, (q0, q1) in zip(self.joints, motions):
             k = s if j["type"] == "prismatic" else 1.0
@@ -232,7 +243,8 @@ class Builder:
                                 (lo * k, hi * k), {"start": q0 * k, "end": q1 * k}))
         meta = {"generator": "benchgen.families", "family": self.family, "seed": self.seed, "scale": s,
                 "params": dict(self.params), "style": {k: v for k, v in vars(st).items() if k != "accent_rgb"},
-                "still": [j.name for j in joints if j.state_values["start"] == j.state_values["end"]]}
+                "still": [j.name for j in joints if j.state_values["start"] == j.state_values["end"]],
+                "handles": handles}
         obj = ArticulatedObject(f"{self.family}_{self.seed}", tuple(parts), tuple(joints), meta=meta)
         obj.validate()
         return obj

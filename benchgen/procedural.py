@@ -7,6 +7,7 @@ Frame: z up, the object's front faces -y, the bottom rests on z = 0, centred in 
 geometry. Every part is a union of closed boxes / cylinders with a per-part procedural texture
 (see ``benchgen.textures``). State 'start' is closed (laptop: slightly open), 'end' is open; each
 joint's limits span both; parts keep a clearance gap and never interpenetrate in either state.
+Each handle's grasp is known (``benchgen.grasps``): ``Part.handle`` and ``meta['handles']``.
 """
 from __future__ import annotations
 
@@ -16,8 +17,9 @@ import zlib
 import numpy as np
 import trimesh
 
-from twin.model import ArticulatedObject, Joint, Part
+from benchgen.grasps import TrueHandle, grasp, record, scaled
 from benchgen.textures import MATERIALS, part_texture, textured_mesh
+from twin.model import ArticulatedObject, Joint, Part
 
 EX, EY, EZ = np.eye(3)
 
@@ -55,9 +57,9 @@ def carcass(W: float, D: float, H: float, t: float, z0: float = 0.0, open_front:
     return solids
 
 
-def handle(center, length: float, vertical: bool = False) -> list:
+def handle(center, length: float, vertical: bool = False) -> tuple[list, TrueHandle]:
     """A bar handle on a front face: ``center`` is the face point (the face's y), the bar runs along
-    x (or z when ``vertical``) and stands off towards -y on two posts."""
+    x (or z when ``vertical``) and stands off towards -y on two posts. Returns (solids, its grasp)."""
     c = np.asarray(center, float)
     a = EZ if vertical else EX
     off, th = 0.03, 0.012  # stand-off and bar thickness (unit-scale lengths)
@@ -69,7 +71,7 @@ def handle(center, length: float, vertical: bool = False) -> list:
         p = c + sgn * 0.4 * length * a
         ph = 0.5 * th * (EX + EZ)
         posts.append(box(p - ph - off * EY, p + ph))
-    return [bar] + posts
+    return [bar] + posts, grasp(c - (off + 0.5 * th) * EY, -EY, a, th, length, off + th, "bar")
 
 
 class _Builder:
@@ -79,9 +81,13 @@ class _Builder:
         self.name, self.rng, self.s, self.material = name, rng, float(scale), material
         self.solids: list[tuple[str, list]] = []
         self.joints: list[dict] = []
+        self.grasps: dict[int, list[TrueHandle]] = {}
 
-    def part(self, name: str, solids: list) -> int:
+    def part(self, name: str, solids: list, grasps: list[TrueHandle] = ()) -> int:
+        """Add a part of closed ``solids`` and its true handles (unit scale); returns its index."""
         self.solids.append((name, solids))
+        if grasps:
+            self.grasps[len(self.solids) - 1] = list(grasps)
         return len(self.solids) - 1
 
     def revolute(self, name, child, axis, origin, start, end, lo=None, hi=None):
@@ -101,10 +107,13 @@ class _Builder:
     def build(self, seed: int, params: dict) -> ArticulatedObject:
         n = len(self.solids)
         hue0 = self.rng.uniform(0, 1) + zlib.crc32(self.name.encode()) / 2 ** 32  # objects differ at equal seeds
-        parts = []
+        parts, handles = [], {}
         for i, (pname, solids) in enumerate(self.solids):
             img = part_texture(self.rng, i, n, self.material, hue_offset=hue0)
-            parts.append(Part(pname, textured_mesh([_scaled(m, self.s) for m in solids], img)))
+            grips = [scaled(g, self.s) for g in self.grasps.get(i, ())]
+            handles.update({pname: [record(g) for g in grips]} if grips else {})
+            parts.append(Part(pname, textured_mesh([_scaled(m, self.s) for m in solids], img),
+                              handle=grips[0].handle if grips else None))
         joints = []
         for j in self.joints:
             scale_q = self.s if j["type"] == "prismatic" else 1.0
@@ -112,7 +121,8 @@ class _Builder:
                                 (j["limits"][0] * scale_q, j["limits"][1] * scale_q),
                                 {k: v * scale_q for k, v in j["state_values"].items()}))
         meta = {"generator": "benchgen.procedural", "object": self.name, "seed": int(seed),
-                "params": {k: v for k, v in params.items()}, "scale": self.s, "material": self.material}
+                "params": {k: v for k, v in params.items()}, "scale": self.s, "material": self.material,
+                "handles": handles}
         obj = ArticulatedObject(self.name, tuple(parts), tuple(joints), meta=meta)
         obj.validate()
         return obj
@@ -137,9 +147,8 @@ def side_door(b: _Builder, name: str, x0, x1, z0, z1, yf, hinge: str, angle: flo
     'left' or 'right' edge (vertical axis), opening outwards by ``angle`` radians."""
     yb = yf - G
     hx, free = (x1, x0 + 0.1 * (x1 - x0)) if hinge == "right" else (x0, x1 - 0.1 * (x1 - x0))
-    solids = [box([x0, yb - td, z0], [x1, yb, z1])]
-    solids += handle([free, yb - td, z0 + 0.5 * (z1 - z0)], min(0.3 * (z1 - z0), 0.25), vertical=True)
-    i = b.part(name, solids)
+    bar, grip = handle([free, yb - td, z0 + 0.5 * (z1 - z0)], min(0.3 * (z1 - z0), 0.25), vertical=True)
+    i = b.part(name, [box([x0, yb - td, z0], [x1, yb, z1])] + bar, [grip])
     axis = EZ if hinge == "right" else -EZ
     b.revolute(f"{name}_hinge", i, axis, [hx, yb, z0], 0.0, angle, hi=max(angle, min(angle + np.radians(15), np.pi)))
 
@@ -155,8 +164,8 @@ def drawer(b: _Builder, name: str, x0, x1, z0, z1, yf, depth: float, pull: float
               box([xa, yf + tf, za], [xb, y1, za + t]),  # bottom
               box([xa, yf + tf, za + t], [xa + t, y1, hb]), box([xb - t, yf + tf, za + t], [xb, y1, hb]),  # sides
               box([xa + t, y1 - t, za + t], [xb - t, y1, hb])]  # back
-    solids += handle([0.5 * (xa + xb), yf, 0.5 * (za + zb)], min(0.4 * (xb - xa), 0.2))
-    i = b.part(name, solids)
+    bar, grip = handle([0.5 * (xa + xb), yf, 0.5 * (za + zb)], min(0.4 * (xb - xa), 0.2))
+    i = b.part(name, solids + bar, [grip])
     b.prismatic(f"{name}_slide", i, -EY, 0.0, pull, hi=0.6 * depth)
 
 
@@ -236,8 +245,8 @@ def _oven(b: _Builder, open_deg: float | None = None):
         base.append(cylinder([(-0.3 + 0.2 * k) * W, -D / 2 - 0.015, H - hp / 2], 0.022, 0.03, EY, 20))
     b.part("base", base)
     yb, z0, z1, td = -D / 2 - G, 0.5 * kick, H - hp - G, 0.04
-    door = [box([-W / 2, yb - td, z0], [W / 2, yb, z1])] + handle([0.0, yb - td, z1 - 0.06], 0.5 * W)
-    i = b.part("door", door)
+    bar, grip = handle([0.0, yb - td, z1 - 0.06], 0.5 * W)
+    i = b.part("door", [box([-W / 2, yb - td, z0], [W / 2, yb, z1])] + bar, [grip])
     angle = _deg(b, 70, 90, open_deg, max_deg=90.0)  # beyond 90° the door would swing into the plinth
     b.revolute("door_hinge", i, EX, [0.0, yb, z0], 0.0, angle, hi=np.radians(95))
 
@@ -251,8 +260,8 @@ def _washer(b: _Builder, open_deg: float | None = None):
     base.append(cylinder([0.3 * W, -D / 2 - 0.0125, H - 0.08], 0.03, 0.025, EY, 20))  # knob
     b.part("base", base)
     yb = -D / 2 - 0.01 - G
-    door = [cylinder([0.0, yb - td / 2, zc], r, td, EY, 40)] + handle([-0.7 * r, yb - td, zc], 0.12, vertical=True)
-    i = b.part("door", door)
+    bar, grip = handle([-0.7 * r, yb - td, zc], 0.12, vertical=True)
+    i = b.part("door", [cylinder([0.0, yb - td / 2, zc], r, td, EY, 40)] + bar, [grip])
     angle = _deg(b, 60, 95, open_deg)
     b.revolute("door_hinge", i, EZ, [r, yb, zc], 0.0, angle, hi=max(np.radians(110), angle))
 
@@ -318,7 +327,8 @@ def _box_flip(b: _Builder):
     z0 = H + G
     lid = [box([-W / 2, -D / 2, z0], [W / 2, D / 2, z0 + tl]),
            box([-0.08, -D / 2 + 0.03, z0 + tl], [0.08, -D / 2 + 0.06, z0 + tl + 0.025])]  # grip
-    i = b.part("lid", lid)
+    grip = grasp([0.0, -D / 2 + 0.045, z0 + tl + 0.0125], EZ, EX, 0.03, 0.16, 0.025, "bar")  # a block, seized like a bar
+    i = b.part("lid", lid, [grip])
     b.revolute("lid_hinge", i, -EX, [0.0, D / 2 + G, z0], 0.0, np.pi, hi=np.pi)
 
 

@@ -10,7 +10,8 @@
 3. MuJoCo renders each state at its keyframe (``sim_checks.render``); optional capture noise
    (``benchgen.noise``) and GEAR-style region maps (``region_map``);
 4. ``gear.io.save_scene`` writes the scene, ``gear.io.gt.save_gt`` the ground truth (trans.json +
-   per-part meshes per state); ``gt/synth.json`` records settings, object provenance and timings.
+   per-part meshes per state + handles.json, the true handles posed per state: ``benchgen.grasps``);
+   ``gt/synth.json`` records settings, object provenance and timings.
 """
 from __future__ import annotations
 
@@ -30,9 +31,11 @@ from scipy import ndimage
 from skimage.measure import label
 
 from benchgen import procedural
+from benchgen.families import make_random
+from benchgen.grasps import gt_handles
 from benchgen.noise import noisy_view, perturb_pose, state_render_settings
 from benchgen.settings import NoiseSettings, SynthSettings, noise_preset
-from gear.io.gt import GTJoint, save_gt
+from gear.io.gt import GTJoint, load_gt, save_gt, save_gt_handles
 from gear.io.save import save_scene
 from gear.io.types import Camera, Scene, StateData, Views
 from sim_checks.render import RenderJob, RenderSettings, render_jobs
@@ -230,7 +233,8 @@ def synthesize(name_or_obj, out_dir: str, settings: SynthSettings = SynthSetting
         timings["render"] = time.perf_counter() - t0 - timings["export"]
         t1 = time.perf_counter()
         save_scene(Scene(root="", states=tuple(states)), out_dir, overwrite=s.overwrite)
-        gt_dir = save_gt(out_dir, gt_joints(obj), gt_meshes(obj), overwrite=s.overwrite)
+        gt_dir = save_gt(out_dir, gt_joints(obj), gt_meshes(obj), overwrite=s.overwrite,
+                         handles=gt_handles(obj, moving_parts(obj)))
         shutil.copytree(os.path.dirname(asset.mjcf), os.path.join(gt_dir, "asset"))
         timings["write"] = time.perf_counter() - t1
     finally:
@@ -247,3 +251,27 @@ def synthesize(name_or_obj, out_dir: str, settings: SynthSettings = SynthSetting
         json.dump(info, f, indent=2, default=lambda x: x.tolist() if hasattr(x, "tolist") else str(x))
     log.info("synthesized %s into %s in %.1f s", obj.name, out_dir, timings["total"])
     return SynthResult(out_dir, gt_dir, os.path.join(gt_dir, "asset", os.path.basename(asset.mjcf)), timings, info)
+
+
+def regenerate(meta: dict):
+    """The generator's object again, from the provenance a capture recorded (``gt/synth.json`` 'meta')."""
+    if meta.get("generator") == "benchgen.families":
+        return make_random(int(meta["seed"]), family=meta["family"], scale=float(meta["scale"]))
+    return procedural.make(meta["object"], seed=int(meta["seed"]), scale=float(meta["scale"]),
+                           material=meta.get("material", "textured"), **meta.get("params", {}))
+
+
+def add_gt_handles(obj_dir: str) -> str:
+    """Write ``gt/handles.json`` into a capture made before handles were recorded: the object is rebuilt
+    from ``gt/synth.json`` and must match the GT meshes on disk (bounds within 1e-6 of its diagonal;
+    ValueError otherwise). Returns the file's path."""
+    gt = load_gt(obj_dir)
+    with open(os.path.join(gt.root, "synth.json")) as f:
+        obj = regenerate(json.load(f)["meta"])
+    tol = 1e-6 * obj.diagonal()
+    for state, meshes in gt_meshes(obj).items():
+        for k, mesh in enumerate(meshes):
+            disk = trimesh.load(gt.mesh_path(state, k), process=False, force="mesh")
+            if not np.allclose(disk.bounds, mesh.bounds, atol=tol):
+                raise ValueError(f"{obj_dir}: the regenerated {obj.name} differs from gt/ ({state}, part {k})")
+    return save_gt_handles(gt.root, gt_handles(obj, moving_parts(obj)))

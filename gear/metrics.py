@@ -11,6 +11,10 @@
   samples of each mesh; CD-s static part, CD-m mean over movable parts, CD-w whole object; both
   states; averaged over 3 seeds. Each seed draws the predicted then the GT samples from one
   generator (independent draws, as ArtGS), so CD of a mesh with itself is small but not 0.
+- Handle error (when gt/handles.json exists): for each GT movable part paired with a predicted part
+  (the CD pairing), the distance from the predicted handle's position (result.json ``handles``, the
+  canonical state's frame) to the nearest true handle of that part in the same state: to its centre
+  line (a bar's axis segment, ``length`` long; 'handle_error') and to its centre ('handle_centre_error').
 Ground truth is read through ``gear.io.gt``; only metrics, eval and tests may read it.
 """
 from __future__ import annotations
@@ -23,7 +27,7 @@ import trimesh
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
-from gear.io.gt import load_gt
+from gear.io.gt import GTHandle, load_gt
 from gear.io.result import load_result, part_mesh_path
 from gear.maths import geodesic, line_angle, rotation_matrix, unit
 
@@ -250,6 +254,35 @@ def _pair_parts(result, matches: list[dict], pred: dict, ref: dict) -> list[tupl
     return sorted(pairs, key=lambda t: t[0])
 
 
+def point_segment_distance(p, a, b) -> float:
+    """Distance from point ``p`` [3] to the segment from ``a`` to ``b`` ([3] each)."""
+    p, a, b = (np.asarray(x, np.float64) for x in (p, a, b))
+    ab = b - a
+    t = float(np.clip(np.dot(p - a, ab) / max(float(np.dot(ab, ab)), 1e-24), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + t * ab)))
+
+
+def handle_errors(result, gt_handles: tuple[GTHandle, ...], pairs: list[tuple[int, int | None, str]]) -> list[dict]:
+    """One record per GT movable part that has a true handle: {'gt_part', 'pred_part', 'kind', 'source',
+    'error', 'centre_error'} (errors None when the part is unpaired or has no predicted handle)."""
+    state = result.canonical_state
+    pred = {h.part: h for h in result.handles}
+    out = []
+    for g, p, _ in pairs:
+        true = [h for h in gt_handles if h.gt_part == g and state in h.states]
+        if not true:
+            continue
+        rec = {"gt_part": g, "pred_part": p, "kind": None, "source": None, "error": None, "centre_error": None}
+        h = pred.get(p) if p is not None else None
+        if h is not None:
+            errs = [(point_segment_distance(h.position, *t.states[state].segment()),
+                     float(np.linalg.norm(np.subtract(h.position, t.states[state].position))), t.kind) for t in true]
+            err, centre, kind = min(errs)
+            rec.update(kind=kind, source=h.source, error=err, centre_error=centre)
+        out.append(rec)
+    return out
+
+
 def evaluate(result_dir: str, obj_dir: str, *, n_samples: int = N_SAMPLES, seeds=SEEDS) -> dict:
     """All metrics of a reconstruction (RESULT_DIR, see gear.io.result) against ``obj_dir/gt``.
 
@@ -267,8 +300,8 @@ def evaluate(result_dir: str, obj_dir: str, *, n_samples: int = N_SAMPLES, seeds
             failures.append(f"GT joint {m['gt']} ({m['type']}): {m['status'].replace('_', ' ')}")
     pred, ref = _load_meshes(result, result_dir, gt)
     failures += [f"GT mesh missing: {p}" for p in gt.missing]
-    cd_parts = []
-    for g, p, how in _pair_parts(result, matches, pred, ref):
+    cd_parts, pairs = [], _pair_parts(result, matches, pred, ref)
+    for g, p, how in pairs:
         cd = _pair_cd(_by_state(pred, p), _by_state(ref, g), n_samples, seeds) if p is not None else \
             {"start": None, "end": None, "mean": None}
         cd_parts.append({"gt_part": g, "pred_part": p, "pairing": how, **cd})
@@ -277,6 +310,9 @@ def evaluate(result_dir: str, obj_dir: str, *, n_samples: int = N_SAMPLES, seeds
     cd_s = _pair_cd(_by_state(pred, 0), _by_state(ref, 0), n_samples, seeds)
     cd_w = _pair_cd(_by_state(pred, "whole"), _by_state(ref, "whole"), n_samples, seeds)
     failures += [f"{name}: mesh missing" for name, cd in (("CD-s", cd_s), ("CD-w", cd_w)) if cd["mean"] is None]
+    handles = handle_errors(result, gt.handles, pairs)
+    failures += [f"handle of GT part {h['gt_part']}: " + ("no predicted part" if h["pred_part"] is None else
+                 "no predicted handle") for h in handles if h["error"] is None]
     ok = [m for m in matches if m["status"] == "matched"]
     return {
         "result_dir": result_dir, "obj_dir": obj_dir,
@@ -290,6 +326,10 @@ def evaluate(result_dir: str, obj_dir: str, *, n_samples: int = N_SAMPLES, seeds
         "cd_s": cd_s,
         "cd_m": {k: mean_or_none(c[k] for c in cd_parts) if all(c[k] is not None for c in cd_parts) else None
                  for k in ("start", "end", "mean")},
-        "cd_w": cd_w, "cd_parts": cd_parts, "failures": failures,
+        "cd_w": cd_w, "cd_parts": cd_parts,
+        "handles": handles, "handle_error": mean_or_none(h["error"] for h in handles),
+        "handle_error_max": max((h["error"] for h in handles if h["error"] is not None), default=None),
+        "handle_centre_error": mean_or_none(h["centre_error"] for h in handles),
+        "failures": failures,
         "settings": {"n_samples": n_samples, "seeds": list(seeds), "cd_scale": CD_SCALE},
     }

@@ -30,6 +30,7 @@ from gear.init.settings import InitSettings
 from gear.io.result import ArticulationResult, JointResult, PartResult, mesh_relpath
 from gear.maths import joint_from_transform, object_scale
 from gear.mesh.complete import complete_prismatic
+from gear.mesh.handles import HandleSettings, find_handles
 from gear.mesh.tsdf import MeshSettings, part_meshes
 from gear.recon import fit_state
 from gear.recon.init_from_depth import fused_depth
@@ -243,6 +244,14 @@ def complete_stage(scene, g: list, init, jt: Joints, fused: dict, scale: float, 
     return fused, out
 
 
+def handles_stage(jt: Joints, ms: Meshes, canonical: str, scale: float, s: HandleSettings):
+    """Closed state and handle of every movable part from its meshes (gear.mesh.handles). Returns (joints
+    with ``closed_state``, HandleResults in the canonical frame, evidence); nothing when disabled."""
+    if not s.enabled:
+        return list(jt.joints), (), {}
+    return find_handles(jt.joints, ms.meshes, canonical, scale, s)
+
+
 def check_motion(init, num_parts: int | None) -> None:
     """Stop before EM when the coarse init finds no moving part (NoMotionError) or fewer moving parts
     than ``num_parts`` even with its relaxed thresholds (NumPartsError)."""
@@ -280,12 +289,17 @@ def reconstruct(scene, settings: PipelineSettings, num_parts: int | None = None,
     with timer("meshes"):
         ms = mesh_stage(scene, g, init, prep.scale, jt, settings.mesh, views)
     degraded += ms.notes
-    evidence = dict(jt.evidence, mesh_completion=ms.completion) if ms.completion else jt.evidence
+    canonical = scene.states[init.canonical].name
+    with timer("handles"):
+        joints, handles, grasp = handles_stage(jt, ms, canonical, prep.scale, settings.mesh.handles)
+    evidence = dict(jt.evidence, mesh_completion=ms.completion) if ms.completion else dict(jt.evidence)
+    if grasp:
+        evidence["handles"] = grasp
     if out_dir:
         with timer("renders"):
             write_segmentation(out_dir, scene, g[init.canonical].detach(), init.canonical, jt.labels, jt.transforms)
     result = ArticulationResult(
-        canonical_state=scene.states[init.canonical].name, parts=tuple(ms.parts), joints=tuple(jt.joints),
+        canonical_state=canonical, parts=tuple(ms.parts), joints=tuple(joints), handles=handles,
         num_parts_given=num_parts, evidence=evidence, region_source=prep.region_source,
         degraded=tuple(dict.fromkeys(degraded)), timings=dict(timer.t), settings=settings.to_dict(),
         selection=em.selection, source=getattr(scene, "root", ""))

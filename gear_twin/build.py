@@ -229,7 +229,7 @@ def _stage_reconstruct(scene, eff: Effective, tmp: str, prog: StageProgress):
 
 def _stage_export(result, rdir: str, eff: Effective, tmp: str, final: str, urdf_name: str, prog: StageProgress):
     prog.start("export", "URDF + MJCF, collision, inertia")
-    obj = result_to_object(result, rdir, eff.export.limit_margin, eff.export.name)
+    obj = result_to_object(result, rdir, eff.export.name)
     obj = dataclasses.replace(obj, meta={**obj.meta, "result_dir": os.path.join(final, "result")})
     paths = export(obj, tmp, eff.export, urdf_name=urdf_name)
     prog.done("export", f"{len(obj.parts)} links, {len(obj.joints)} joints")

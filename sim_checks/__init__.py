@@ -5,7 +5,8 @@
     report.passed, report.failures, report.summary()
 
 Modules: ``validate`` (entry point), ``settings`` (CheckSettings and its per-stage groups), ``asset`` (the
-asset's files, its export report and loading it), ``kinematics`` / ``observed`` / ``physics`` (the stages),
+asset's files, its export report and loading it), ``kinematics`` / ``observed`` / ``physics`` /
+``interaction_dynamics`` (the stages),
 ``mujoco`` / ``pybullet`` (simulator access), ``stdio`` (capturing what simulators print), ``compare`` (pure
 math), ``report`` (CheckReport, json, rich table, html section), ``render`` (offscreen rendering of an asset
 from dataset cameras). An asset is read through twin's contract modules (``twin.layout``, ``twin.report``),

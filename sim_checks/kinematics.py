@@ -139,7 +139,8 @@ def _result_motion(files: AssetFiles, result, joints, messages) -> tuple[str, di
         label = f"result:{os.fspath(result)}"
         result = load_result(os.fspath(result))
     W = files.world_from_capture
-    link_of = result_link_names(result, [j.child for j in joints])
+    recorded = (files.export_report.meta.get("result_links") if files.export_report else None) or {}
+    link_of = result_link_names(result, [j.child for j in joints], recorded)
     out = {}
     for jr in result.joints:
         T = W @ np.asarray(jr.transform, float) @ inv(W)  # canonical -> other state, asset frame
@@ -152,14 +153,16 @@ def _result_motion(files: AssetFiles, result, joints, messages) -> tuple[str, di
     return label, out
 
 
-def result_link_names(result, links) -> dict[int, str]:
-    """Result part index -> asset link name, as twin.from_result names links: the part's name with
-    characters outside [A-Za-z0-9_] replaced (prefixed 'p_' when it starts with a digit), else 'part_{k}'."""
+def result_link_names(result, links, recorded: dict[str, str] | None = None) -> dict[int, str]:
+    """Result part index -> asset link name: the link the export recorded for the part's name
+    (``ExportReport.meta['result_links']``, names by role such as ``door_left``), else the part's name
+    itself, with characters outside [A-Za-z0-9_] replaced (prefixed 'p_' when it starts with a digit), or
+    'part_{k}'."""
     out = {}
     for k, p in enumerate(result.parts):
         safe = re.sub(r"[^A-Za-z0-9_]", "_", p.name)
         safe = safe if safe and not safe[0].isdigit() else f"p_{safe}"
-        for cand in (p.name, safe, f"part_{k}"):
+        for cand in ((recorded or {}).get(p.name), p.name, safe, f"part_{k}"):
             if cand in links:
                 out[k] = cand
                 break

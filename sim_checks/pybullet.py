@@ -3,9 +3,10 @@ by joint values, drive joints with POSITION_CONTROL, physics sanity runs, self-p
 
 PyBullet prints loader warnings from C++ straight to file descriptors 1/2, so ``sim_checks.stdio.capture_fds``
 redirects those descriptors to a temporary file for the duration of a call (and of the import, which prints
-a build banner). URDF joint values are displacements
-from the URDF's zero configuration. Default velocity motors are replaced by the URDF joint friction
-(a zero-target velocity motor whose force is the friction), as PyBullet's docs advise for free joints.
+a build banner). URDF joint values are displacements from the URDF's zero configuration (q = 0 closed).
+The asset is loaded as its users load it, with ``twin.sim.load_pybullet``: default velocity motors
+replaced by the URDF joint friction (a zero-target velocity motor whose force is the friction), PyBullet's
+default link damping off.
 """
 from __future__ import annotations
 
@@ -19,6 +20,9 @@ from sim_checks.stdio import capture_fds
 
 with capture_fds():  # the import prints a build banner from C
     import pybullet as p
+
+    from twin.sim import free_joints as free_body_joints
+    from twin.sim import load_pybullet
 
 GRAVITY = 9.81
 """Gravity magnitude, scene units / s^2 (scene units are metres for metric captures)."""
@@ -46,7 +50,8 @@ class Session:
 
 
 def connect_and_load(urdf: str, timestep: float = 1.0 / 240.0) -> Session:
-    """Fresh DIRECT client, gravity on, URDF loaded with a fixed base and the file's inertia."""
+    """Fresh DIRECT client, gravity on, URDF loaded by ``twin.sim.load_pybullet`` (fixed base, the file's
+    inertia, joints free but for their friction)."""
     msgs = []
     body = -1
     with capture_fds() as out:
@@ -54,7 +59,7 @@ def connect_and_load(urdf: str, timestep: float = 1.0 / 240.0) -> Session:
         p.setGravity(0, 0, -GRAVITY, physicsClientId=cid)
         p.setTimeStep(timestep, physicsClientId=cid)
         try:
-            body = p.loadURDF(urdf, useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+            body = load_pybullet(urdf, cid)
         except Exception as e:  # pybullet.error
             msgs.append(f"PyBullet failed to load {urdf}: {e}")
     text = "\n".join(ln for ln in out.text.splitlines() if ln.strip() and not ln.startswith("pybullet build time"))
@@ -71,9 +76,8 @@ def connect_and_load(urdf: str, timestep: float = 1.0 / 240.0) -> Session:
 
 
 def free_joints(s: Session) -> None:
-    """Replace PyBullet's default velocity motors by the URDF's joint friction."""
-    for i, _, _, _, fric, _ in s.joints.values():
-        p.setJointMotorControl2(s.body, i, p.VELOCITY_CONTROL, targetVelocity=0, force=fric, physicsClientId=s.client)
+    """Hand every joint back to the URDF's joint friction (after servo runs)."""
+    free_body_joints(s.body, s.client)
 
 
 def set_q(s: Session, q: dict[str, float]) -> None:

@@ -2,7 +2,7 @@
 
 A report is a flat, ordered list of ``Check`` rows (one per measured quantity) plus the loader/simulator
 messages and the images written. ``passed`` is true only when every row passed. Rows are grouped by
-``group``: 'load', 'kinematics', 'agreement', 'observed', 'physics'.
+``group``: 'load', 'kinematics', 'agreement', 'observed', 'physics', 'interaction'.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field
 
 from rich.table import Table
 
-GROUPS = ("load", "kinematics", "agreement", "observed", "physics")
+GROUPS = ("load", "kinematics", "agreement", "observed", "physics", "interaction")
 """Display order of the check groups."""
 
 

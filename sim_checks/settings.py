@@ -1,6 +1,6 @@
 """``CheckSettings``: thresholds and run parameters of ``sim_checks.validate`` (preset table ``[check]``,
-one sub-table per stage: ``[check.kinematics]``, ``[check.observed]``, ``[check.physics]``). Lengths are
-fractions of the asset's bounding diagonal at q = 0 ('rel').
+one sub-table per stage: ``[check.kinematics]``, ``[check.observed]``, ``[check.physics]``,
+``[check.interaction]``). Lengths are fractions of the asset's bounding diagonal at q = 0 ('rel').
 """
 from __future__ import annotations
 
@@ -70,6 +70,59 @@ class PhysicsSettings:
 
 
 @dataclass(frozen=True)
+class GeometrySettings:
+    """The interaction-geometry stage (sim_checks.interaction_geometry): collision geometry against the
+    visual surface along rays, and the density implied by each body's mass and collision solid."""
+
+    offset_median: float = 0.003
+    """Largest median |first collision hit - first visual hit| along the rays (rel)."""
+    offset_p95: float = 0.008
+    """Largest 95th percentile of the same offsets (rel)."""
+    one_sided_max: float = 0.05
+    """Largest share of rays that hit only one of visual / collision (a silhouette grown or shrunk)."""
+    directions: int = 96
+    """Exterior ray directions, spread evenly over the sphere."""
+    grid: int = 24
+    """Each exterior direction casts a grid × grid bundle of parallel rays over the bounding sphere."""
+    from_below: bool = False
+    """Also cast exterior rays that start below the floor the asset stands on (its lowest point): they
+    hit the underside, which a capture rarely sees and the scene's floor hides."""
+    interior_points: int = 6
+    """Ray origins inside the object's cavities (free points enclosed by the visual surface; 0 = none)."""
+    interior_rays: int = 256
+    """Rays cast from each interior point, spread over the sphere."""
+    density_min: float = 50.0
+    """Smallest plausible density (kg / m^3) of a body's collision solid (light foam / balsa is ~100)."""
+    density_max: float = 3000.0
+    """Largest plausible density (kg / m^3; aluminium is 2700; a solid-steel twin is implausible)."""
+    volume_samples: int = 200000
+    """Monte-Carlo points per body measuring its collision solid's volume."""
+
+
+@dataclass(frozen=True)
+class InteractionSettings:
+    """The interaction-dynamics stage (sim_checks.interaction_dynamics): a fingertip reaching each handle site,
+    the same push in MuJoCo and PyBullet, the object left alone at its keyframes."""
+
+    finger_radius: float = 0.005
+    """Radius of the free spherical fingertip moved onto each handle site (rel)."""
+    approach_from: float = 0.1
+    """The fingertip starts this far in front of the handle, along the site's approach axis (rel)."""
+    push_s: float = 1.0
+    """Each movable joint, from closed, is pushed for this long by the same generalized force in both simulators."""
+    push_travel: float = 0.25
+    """The push is friction + gravity load + damping × (this share of the observed opening per ``push_s``)."""
+    push_tol: float = 0.25
+    """Largest |PyBullet travel − MuJoCo travel| / MuJoCo travel after the push."""
+    rest_s: float = 5.0
+    """Seconds the object is left alone (gravity on) at the ``closed`` and ``open`` keyframes."""
+    rest_drift_rad: float = 0.01
+    """Largest drift of a hinge at rest (rad)."""
+    rest_drift_rel: float = 0.002
+    """Largest drift of a slide at rest (rel)."""
+
+
+@dataclass(frozen=True)
 class CheckSettings:
     """Thresholds and run parameters of ``validate`` (preset table ``[check]``): one group per stage, plus
     the simulator settings every stage shares."""
@@ -80,6 +133,10 @@ class CheckSettings:
     """Which views are compared, at what resolution, against which thresholds."""
     physics: PhysicsSettings = field(default_factory=PhysicsSettings)
     """Physics sanity runs and their bounds."""
+    geometry: GeometrySettings = field(default_factory=GeometrySettings)
+    """Collision-to-visual offset and mass-plausibility bounds."""
+    interaction: InteractionSettings = field(default_factory=InteractionSettings)
+    """Handle reach, MuJoCo / PyBullet push agreement and rest stability."""
     gravity_feedforward: bool = True
     """Add the gravity/Coriolis bias to the MuJoCo servo set-point (without it a servo sags by bias / kp);
     both the kinematics drive and the random-target run."""

@@ -10,6 +10,12 @@ Stages (each adds rows to the report; a stage that cannot run adds failing rows 
           and depth with the capture (sim_checks.observed).
 4. physics   (sim_checks.physics) 10 s free under gravity and 10 s tracking random targets in both simulators: finite, bounded
           speeds, limits respected; no deep penetration between non-adjacent links at rest.
+5. interaction dynamics   (sim_checks.interaction_dynamics) a fingertip reaches each handle site and touches
+          its part; the same push moves each joint alike in MuJoCo and PyBullet; no drift at rest at the
+          closed and open keyframes.
+6. interaction geometry   (sim_checks.interaction_geometry) the collision geometry lies on the visual
+          surface (median and 95th percentile of first-hit offsets along rays, outside and from the
+          cavities); each body's mass over its collision solid is a plausible density.
 
 Reference motion (what the links must do between the two observed states), first that exists:
 ``result`` (an ArticulationResult or its folder: the reconstructed part motions), else the source joint
@@ -25,7 +31,7 @@ import time
 from dataclasses import asdict
 
 from gear.io.result import ArticulationResult
-from sim_checks import kinematics, observed, physics
+from sim_checks import interaction_dynamics, interaction_geometry, kinematics, observed, physics
 from sim_checks.asset import AssetFiles, load_all, resolve_asset
 from sim_checks.report import Check, CheckReport, flag, save_report
 from sim_checks.settings import CheckSettings
@@ -70,6 +76,10 @@ def validate(asset: AssetPaths | AssetFiles | str | os.PathLike, obj_dir: str | 
         if setup is not None:
             _stage("kinematics", "kinematics", lambda: kinematics.run(setup, loaded, settings, checks), checks, timings)
             _stage("physics", "physics", lambda: physics.run(setup, loaded, settings, checks), checks, timings)
+            _stage("interaction_dynamics", "interaction", lambda: interaction_dynamics.run(setup, loaded, settings, checks),
+                   checks, timings)
+        _stage("interaction_geometry", "interaction", lambda: interaction_geometry.run(
+            loaded.mj_mjcf, settings.geometry, checks, settings.seed), checks, timings)
         if obj_dir is None:
             messages.append("no observations given (obj_dir=None): observed checks not run")
             checks.append(flag("observed", "capture", False, "no capture given to compare against"))

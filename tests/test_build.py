@@ -4,6 +4,7 @@ written (report.html with its images, settings to repeat the run, check report),
 seed give the same joints (bitwise, CPU) and the same asset bytes."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -166,9 +167,7 @@ def test_export_is_deterministic(built, tmp_path):
     saved = json.load(open(os.path.join(out, "settings.json")))
     eff = resolve_settings(os.path.join(out, "settings.toml"), [], saved["run"]["seed"], None, "cpu")
     rdir = os.path.join(out, "result")
-    obj = result_to_object(load_result(rdir), rdir, eff.export.limit_margin, eff.export.name)
-    import dataclasses
-
+    obj = result_to_object(load_result(rdir), rdir, eff.export.name)
     obj = dataclasses.replace(obj, meta={**obj.meta, "result_dir": rdir})
     export(obj, str(tmp_path / "again"), eff.export)
     for f in ("asset.urdf", "asset.xml"):

@@ -174,3 +174,47 @@ def test_invalid_prediction_matches_nothing(obj_dir, tmp_path):
     m = evaluate(out, obj_dir, n_samples=SAMPLES, seeds=(0,))
     assert m["joints"][0]["status"] == "missing" and m["joints"][1]["status"] == "matched"
     assert any("is invalid" in f for f in m["failures"])
+
+
+def test_handle_error_against_the_true_handles(tmp_path):
+    """gt/handles.json -> per-part handle errors: the distance from the predicted grasp point (canonical
+    frame) to the true handle's centre line and centre, through the joint pairing; a matched part
+    without a predicted handle is a failure."""
+    import dataclasses
+
+    from gear.io.gt import GTGrasp, GTHandle
+    from gear.io.result import HandleResult, load_result
+
+    joints, meshes = _object()
+    bars = [((-0.33, -0.31, 0.25), (1.0, 0.0, 0.0), 0.2), ((0.0, -0.33, -0.3), (0.0, 0.0, 1.0), 0.3)]  # centre, across, length
+    gt_handles, points = [], {}
+    for k, (j, (c, across, length)) in enumerate(zip(joints, bars)):
+        states = {}
+        for state in ("start", "end"):
+            T = _motion(j, j.start if state == "start" else j.end)
+            R = T[:3, :3]
+            states[state] = GTGrasp(tuple(R @ c + T[:3, 3]), tuple(R @ [0.0, 1.0, 0.0]), tuple(R @ across),
+                                    0.012, length, 0.04)
+        gt_handles.append(GTHandle(f"p{k}", k + 1, "bar", states))
+    d = str(tmp_path / "obj")
+    save_gt(d, joints, meshes, handles=gt_handles)
+    assert load_gt(d).handles == tuple(gt_handles)
+    out = _result(str(tmp_path / "r"), joints, meshes, (1, 0))  # predicted part 1 is GT part 2 (the drawer)
+    door, drawer = (gt_handles[i].states["start"] for i in (0, 1))
+    along = np.cross(door.approach, door.axis)
+    preds = [HandleResult(2, tuple(np.add(door.position, 0.05 * along)), door.approach, door.axis, 0.01, 0.2, 0.03,
+                          "protrusion"),  # 5 cm along the door's bar: on its centre line
+             HandleResult(1, tuple(np.add(drawer.position, 0.02 * np.asarray(drawer.axis))), drawer.approach,
+                          drawer.axis, 0.01, 0.2, 0.03, "protrusion")]  # 2 cm across the drawer's bar
+    r = load_result(out)
+    save_result(dataclasses.replace(r, handles=tuple(preds)), out)
+    m = evaluate(out, d, n_samples=SAMPLES, seeds=(0,))
+    by_gt = {h["gt_part"]: h for h in m["handles"]}
+    assert by_gt[1]["pred_part"] == 2 and by_gt[1]["error"] == pytest.approx(0.0, abs=1e-9)
+    assert by_gt[1]["centre_error"] == pytest.approx(0.05)
+    assert by_gt[2]["pred_part"] == 1 and by_gt[2]["error"] == pytest.approx(0.02)
+    assert m["handle_error"] == pytest.approx(0.01) and m["handle_error_max"] == pytest.approx(0.02)
+    assert m["failures"] == []
+    save_result(dataclasses.replace(r, handles=tuple(preds[:1])), out)
+    m = evaluate(out, d, n_samples=SAMPLES, seeds=(0,))
+    assert m["failures"] == ["handle of GT part 2: no predicted handle"] and m["handle_error"] == pytest.approx(0.0)

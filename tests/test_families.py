@@ -207,6 +207,13 @@ def test_cli_random_and_still_parts_static_in_gt(tmp_path):
     assert still and moving, "seed 3 should have both moving and still drawers"
     gt = load_gt(out)
     assert len(gt.joints) == len(moving) and not gt.missing
+    names = [p.name for p in obj.parts]
+    for h in gt.handles:  # true handles, posed per state; a still drawer's belongs to the static mesh
+        child = names.index(h.part)
+        moves = any(j.child == child for j in moving)
+        assert (h.gt_part is not None) == moves and set(h.states) == {"start", "end"}
+        if moves:
+            assert [j.child for j in moving].index(child) + 1 == h.gt_part
     for g, j in zip(gt.joints, moving):
         assert g.type == j.type and math.isclose(g.end, j.state_values["end"], abs_tol=1e-9)
     for state in obj.states:
@@ -220,3 +227,25 @@ def test_cli_random_and_still_parts_static_in_gt(tmp_path):
            ["synth", "--random", "3", "--family", "lid", "--set", "object.kind=teapot", "-o", str(tmp_path / "w")]]
     for args in bad:
         assert runner.invoke(app, args).exit_code == 2, args
+
+
+def test_true_handles_sit_on_their_handles():
+    """Each front made with a handle records it: a bar's or knob's grasp point is inside it, a groove's or
+    a plain front's on the face; directions are unit and orthogonal; the object meta lists them all."""
+    kinds = Counter()
+    for seed in range(16):
+        obj = F.make_random(seed)
+        for p in obj.parts[1:]:
+            recs = obj.meta["handles"].get(p.name, [])
+            if p.handle is None:
+                assert not recs
+                continue
+            assert recs and np.allclose(recs[0]["position"], p.handle.position)
+            for r in recs:
+                kinds[r["kind"]] += 1
+                a, x = np.asarray(r["approach"]), np.asarray(r["axis"])
+                assert np.isclose(np.linalg.norm(a), 1) and np.isclose(np.linalg.norm(x), 1) and abs(a @ x) < 1e-9
+                _, dist, _ = trimesh.proximity.closest_point(p.mesh, [r["position"]])
+                limit = 0.5 * r["width"] if r["kind"] in ("bar", "knob") else 0.005
+                assert dist[0] <= limit + 1e-6, (seed, p.name, r["kind"], dist[0])
+    assert kinds["bar"] and kinds["knob"] and len(kinds) >= 3, kinds

@@ -56,7 +56,7 @@ def test_a_version_this_code_cannot_read_is_refused(tmp_path, version, words):
         load_result(rdir)
     msg = str(e.value)
     assert os.path.join(rdir, "result.json") in msg  # where
-    assert f"reads result version {RESULT_VERSION}" in msg  # what this code reads
+    assert f"reads result versions 1, {RESULT_VERSION}" in msg  # what this code reads
     assert "gear-twin reconstruct" in msg  # what to do
     for w in words:  # what was found
         assert w in msg
@@ -68,3 +68,13 @@ def test_from_json_checks_the_version_itself():
     with pytest.raises(ValueError, match="newer than this code"):
         ArticulationResult.from_json({**d, "version": RESULT_VERSION + 5}, "mine.json")
     assert check_version(d) == RESULT_VERSION
+
+
+def test_a_version_1_result_reads_without_handles_or_closed_state(tmp_path):
+    d = _result().to_json()
+    d["version"] = 1
+    del d["handles"]
+    for j in d["joints"]:
+        del j["closed_state"]
+    r = ArticulationResult.from_json(d)
+    assert r.version == 1 and r.handles == () and r.joints[0].closed_state is None

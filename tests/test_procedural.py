@@ -1,6 +1,7 @@
 """Procedural benchmark objects: valid, textured, non-interpenetrating in both states, scale-free."""
 import numpy as np
 import pytest
+import trimesh
 
 from benchgen import procedural
 from benchgen.textures import split_solids
@@ -125,3 +126,21 @@ def test_special_cases():
     assert types == ["prismatic"] * 4 + ["revolute"] * 2
     oven = procedural.make("oven")
     assert abs(oven.joints[0].axis[2]) < 1e-9  # bottom hinge: horizontal axis
+
+
+@pytest.mark.parametrize("name", procedural.NAMES)
+def test_true_handles_are_recorded_on_their_bars(name):
+    """Every part made with a handle carries it (twin.model.Handle, source 'model') and the meta records it;
+    the grasp point is inside the bar (within half its thickness of the surface), which stands off the face."""
+    obj = procedural.make(name, seed=0, scale=2.0)
+    recorded = obj.meta["handles"]
+    for p in obj.parts[1:]:
+        if name == "laptop":  # a plain lid: no handle
+            assert p.handle is None and p.name not in recorded
+            continue
+        h = p.handle
+        assert h is not None and h.source == "model" and recorded[p.name][0]["kind"] == "bar"
+        assert abs(np.dot(h.approach, h.axis)) < 1e-9 and np.isclose(np.linalg.norm(h.axis), 1.0)
+        _, dist, _ = trimesh.proximity.closest_point(p.mesh, [h.position])
+        assert dist[0] <= 0.5 * h.width + 1e-9 and h.standoff >= 0.5 * h.width
+        assert np.allclose(recorded[p.name][0]["position"], h.position)

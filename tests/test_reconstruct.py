@@ -37,6 +37,9 @@ def test_cabinet_door_end_to_end(cabinet, tmp_path):
     assert back.region_source == "builtin" and any("built-in" in d for d in back.degraded)
     assert back.selection["criterion"].startswith("held-out") and back.selection["checkpoints"]
     assert back.settings["em"]["iterations"] == 30 and "em" in back.timings
+    assert back.joints[0].closed_state == "start"  # the shut door, from the meshes
+    (h,) = back.handles  # a grasp on the door, in the canonical frame (the low-res bar may be smeared flat)
+    assert h.part == 1 and h.source in ("protrusion", "far_edge") and "dynamic_1" in back.evidence["handles"]
     for state in ("start", "end"):
         for p in back.parts:
             assert os.path.isfile(os.path.join(str(tmp_path), p.meshes[state]))
@@ -62,6 +65,7 @@ def test_drawer_end_to_end_completes_the_hidden_box(tmp_path_factory, tmp_path):
     result, meshes = reconstruct(load_scene(data), pipeline_settings("fast", fast, seed=0), out_dir=str(tmp_path))
     gt = load_gt(data)
     assert len(result.joints) == 1 and result.joints[0].type == "prismatic"
+    assert result.joints[0].closed_state == "start" and [h.part for h in result.handles] == [1]  # pushed in
     cos = abs(float(np.dot(result.joints[0].axis, gt.joints[0].axis)) / np.linalg.norm(gt.joints[0].axis))
     assert np.degrees(np.arccos(min(1.0, cos))) < 2.0
     sweeps = result.evidence["mesh_completion"]["dynamic_1"]

@@ -36,7 +36,7 @@ def export_gt(obj, out: str, **kw) -> str:
     from twin.export import export
     from twin.settings import ExportSettings
 
-    export(obj, out, ExportSettings(collision="convex_hull", **kw))
+    export(obj, out, ExportSettings(collision="components", **kw))
     return out
 
 
@@ -72,7 +72,7 @@ def _rotate(v: np.ndarray, deg: float) -> np.ndarray:
 def _gt_result(obj, out: str, meshes: bool = False) -> str:
     """An ArticulationResult holding the GT model's own motion (the 'reconstruction' of a GT export); with
     ``meshes``, named and laid out as reconstruction writes it (static / dynamic_i + parts/*.ply)."""
-    from gear.io.result import ArticulationResult, JointResult, PartResult, mesh_relpath, save_result
+    from gear.io.result import ArticulationResult, HandleResult, JointResult, PartResult, mesh_relpath, save_result
 
     joints = tuple(JointResult(j.child, j.type, tuple(j.axis), tuple(j.origin), dict(j.state_values),
                                tuple(map(tuple, j.transform(j.state_values["end"]) @ np.linalg.inv(
@@ -85,7 +85,12 @@ def _gt_result(obj, out: str, meshes: bool = False) -> str:
     parts = tuple(PartResult(i, "static" if i == 0 else f"dynamic_{i}", meshes={s: mesh_relpath(i, s) for s in obj.states})
                   for i in range(len(obj.parts)))
     posed = {s: obj.posed_meshes(s) for s in obj.states}
-    save_result(ArticulationResult("start", parts, joints, source="test"), out,
+    Ts = obj.part_transforms("start")  # the canonical state: handles move with their parts
+    handles = tuple(HandleResult(i, tuple(Ts[i][:3, :3] @ p.handle.position + Ts[i][:3, 3]),
+                                 tuple(Ts[i][:3, :3] @ p.handle.approach), tuple(Ts[i][:3, :3] @ p.handle.axis),
+                                 p.handle.width, p.handle.length, p.handle.standoff, "protrusion")
+                    for i, p in enumerate(obj.parts) if p.handle is not None)
+    save_result(ArticulationResult("start", parts, joints, source="test", handles=handles), out,
                 {(i, s): posed[s][i] for i in range(len(obj.parts)) for s in obj.states})
     return out
 
@@ -126,14 +131,15 @@ def test_gt_export_passes_and_writes_report(cabinet, tmp_path):
 
 
 def _translated(obj, t):
-    """The same object moved by ``t`` [3] (meshes and joint origins)."""
+    """The same object moved by ``t`` [3] (meshes, handles and joint origins)."""
     T = np.eye(4)
     T[:3, 3] = t
     parts = []
     for p in obj.parts:
         m = p.mesh.copy()
         m.apply_transform(T)
-        parts.append(dataclasses.replace(p, mesh=m))
+        h = p.handle and dataclasses.replace(p.handle, position=np.asarray(p.handle.position) + t)
+        parts.append(dataclasses.replace(p, mesh=m, handle=h))
     joints = tuple(dataclasses.replace(j, origin=np.asarray(j.origin) + t) for j in obj.joints)
     return dataclasses.replace(obj, parts=tuple(parts), joints=joints)
 

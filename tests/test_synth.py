@@ -51,6 +51,12 @@ def test_files_and_format(multi):
                 assert np.dot(-M[:3, 2], to_obj / np.linalg.norm(to_obj)) > 0.999
     gt = load_gt(out)
     assert len(gt.joints) == 6 and not gt.missing
+    assert sorted(h.gt_part for h in gt.handles) == list(range(1, 7))  # one true handle per moving part
+    for h in gt.handles:  # posed per state with the part: the handle moves with its part
+        k = [p.name for p in obj.parts].index(h.part)
+        for state in ("start", "end"):
+            T = obj.part_transforms(state)[k]
+            assert np.allclose(h.states[state].position, T[:3, :3] @ obj.parts[k].handle.position + T[:3, 3])
     trans = json.load(open(os.path.join(out, "gt", "trans.json")))["trans_info"]
     for entry, j in zip(trans, obj.joints):
         kind = {"revolute": "rotate", "prismatic": "translate"}[j.type]
@@ -64,6 +70,32 @@ def test_files_and_format(multi):
     assert os.path.isfile(os.path.join(out, "gt", "asset", "asset.xml"))
     scene = load_scene(out)
     assert scene.state(0).train.regions is not None and len(scene.state(1).test) == 1
+
+
+def test_handles_can_be_added_to_an_older_capture(multi):
+    """A capture written before handles were recorded gets gt/handles.json from the regenerated object;
+    a capture whose gt/ the regenerated object does not match is refused."""
+    from benchgen.synth import add_gt_handles
+
+    out, _ = multi
+    path = os.path.join(out, "gt", "handles.json")
+    with open(path) as f:
+        written = json.load(f)
+    os.remove(path)
+    assert add_gt_handles(out) == path
+    with open(path) as f:
+        assert json.load(f) == written
+    info_path = os.path.join(out, "gt", "synth.json")
+    with open(info_path) as f:
+        info = json.load(f)
+    try:
+        with open(info_path, "w") as f:
+            json.dump({**info, "meta": {**info["meta"], "seed": 2}}, f)
+        with pytest.raises(ValueError, match="differs from gt"):
+            add_gt_handles(out)
+    finally:
+        with open(info_path, "w") as f:
+            json.dump(info, f, indent=2)
 
 
 def test_regions_over_segment_parts(multi):

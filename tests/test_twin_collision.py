@@ -1,5 +1,6 @@
-"""twin.collision: CoACD decomposition (in a killable subprocess), its time-limit fallback and report
-entry, per-piece hulls, hull vertex caps, mesh clean-up."""
+"""twin.collision: CoACD decomposition of a whole part (slab boxes off; in a killable subprocess), its
+time-limit fallback and report entry, per-piece hulls, hull vertex caps, mesh clean-up. The slab path
+(boxes for panels, handle hulls, leftover pieces) is tested in test_twin_slabs.py."""
 from __future__ import annotations
 
 import numpy as np
@@ -9,9 +10,12 @@ from lxml import etree
 
 from twin.collision import cap_hull_vertices, part_collision
 from twin.export import export
+from twin.inertia import part_inertial
 from twin.meshes import clean_mesh
 from twin.model import ArticulatedObject, Joint, Part
-from twin.settings import CoacdSettings, ExportSettings
+from twin.settings import CoacdSettings, ExportSettings, SlabSettings
+
+WHOLE = SlabSettings(enabled=False)  # CoACD on the whole part
 
 
 def l_shape(s: float = 1.0) -> trimesh.Trimesh:
@@ -37,7 +41,7 @@ def _collisions(urdf_path: str, link: str) -> int:
 def test_coacd_decomposes_concave_part_and_urdf_has_one_collision_per_hull(tmp_path):
     import mujoco
 
-    s = ExportSettings(collision="coacd", max_ch_vertex=32, coacd=CoacdSettings(preprocess_resolution=20))
+    s = ExportSettings(collision="coacd", max_ch_vertex=32, coacd=CoacdSettings(preprocess_resolution=20), slabs=WHOLE)
     L = l_shape(0.5)
     r = part_collision(L, s, "arm")
     assert r.method == "coacd" and not r.notes
@@ -56,7 +60,7 @@ def test_coacd_decomposes_concave_part_and_urdf_has_one_collision_per_hull(tmp_p
 
 
 def test_coacd_time_limit_falls_back_to_hull_and_is_reported(tmp_path, caplog):
-    s = ExportSettings(collision="coacd", coacd=CoacdSettings(time_limit_s=0.05))
+    s = ExportSettings(collision="coacd", coacd=CoacdSettings(time_limit_s=0.05), slabs=WHOLE)
     with caplog.at_level("WARNING"):
         paths = export(two_part_object(l_shape(0.5)), str(tmp_path / "t"), s)
     deg = paths.report.degraded
@@ -94,3 +98,20 @@ def test_clean_mesh_merges_duplicates_and_drops_degenerate_faces():
     clean = clean_mesh(dirty)
     assert len(clean.vertices) == 8 and len(clean.faces) == 12
     assert clean.is_watertight and clean.volume == pytest.approx(1.0)
+
+
+def test_default_collision_boxes_a_flat_l_and_decomposes_a_thick_one(tmp_path):
+    """With slab boxes on (the default) a flat L's two plates are boxes (the union is the L, nothing proud);
+    a thick L is no panel: CoACD decomposes it, no shell of thin plates."""
+    a = trimesh.creation.box(bounds=[[0, 0, 0], [1.0, 0.2, 0.03]])
+    b = trimesh.creation.box(bounds=[[0, 0, 0], [0.2, 1.0, 0.03]])
+    flat = trimesh.util.concatenate([a, b])
+    r = part_collision(flat, ExportSettings(), "plate")
+    assert r.method == "slabs" and r.boxes >= 1 and len(r.hulls) == 2 and not r.notes
+    assert part_inertial(flat, r.hulls, 1.0).volume == pytest.approx(0.36 * 0.03, rel=0.02)  # the L, not its square
+    thick = part_collision(l_shape(0.5), ExportSettings(), "arm")
+    assert thick.boxes == 0 and len(thick.hulls) >= 2
+    assert sum(h.volume for h in thick.hulls) >= 0.9 * 0.072 * 0.125
+    paths = export(two_part_object(flat), str(tmp_path / "s"), ExportSettings())
+    rec = paths.report.parts["arm"]
+    assert rec.collision == "slabs" and rec.boxes >= 1 and _collisions(paths.urdf, "arm") == rec.hulls

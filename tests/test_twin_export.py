@@ -11,7 +11,8 @@ import pytest
 from benchgen import procedural
 from sim_checks.stdio import capture_fds as sim_capture_fds
 from twin.export import export
-from twin.settings import CoacdSettings, ExportSettings
+from twin.settings import CoacdSettings, ExportSettings, MassSettings
+from twin.sim import load_pybullet
 
 FAST = ExportSettings(collision="components")
 
@@ -50,7 +51,9 @@ def test_urdf_roundtrip_yourdfpy(exported, name):
     robot = yourdfpy.URDF.load(paths.urdf, build_scene_graph=False, load_meshes=False)
     assert robot.validate(), robot.errors
     exp = expected_joints(obj)
-    assert set(robot.joint_map) == set(exp)
+    assert {n for n, j in robot.joint_map.items() if j.type != "fixed"} == set(exp)
+    handles = {f"{p.name}_handle" for p in obj.parts if p.handle is not None}
+    assert {n for n, j in robot.joint_map.items() if j.type == "fixed"} == {f"{h}_joint" for h in handles}
     for jn, (jt, axis, origin, lim) in exp.items():
         j = robot.joint_map[jn]
         assert j.type == jt
@@ -61,7 +64,7 @@ def test_urdf_roundtrip_yourdfpy(exported, name):
         assert float(j.dynamics.damping) > 0 and float(j.dynamics.friction) > 0
     for link in robot.robot.links:
         assert link.inertial.mass > 0
-        assert link.collisions, f"{link.name} has no collision"
+        assert link.collisions or link.name in handles, f"{link.name} has no collision"  # a grasp frame has none
         assert all(os.path.isfile(os.path.join(os.path.dirname(paths.urdf), c.geometry.mesh.filename))
                    for c in link.collisions + link.visuals)
 
@@ -97,8 +100,8 @@ def test_mjcf_and_urdf_compile_in_mujoco(exported, name):
             np.testing.assert_allclose(r, lim, atol=1e-6)
             np.testing.assert_allclose(np.abs(q), [1, 0, 0, 0], atol=1e-9)
     model = mujoco.MjModel.from_xml_path(paths.mjcf)
-    assert model.nkey == 2 and [model.key(k).name for k in range(2)] == ["start", "end"]
-    for k, state in enumerate(["start", "end"]):
+    assert [model.key(k).name for k in range(model.nkey)] == ["closed", "open", "start", "end"]
+    for k, state in enumerate(["start", "end"], start=2):
         for jn, v in obj.qpos(state).items():
             assert model.key_qpos[k][model.jnt_qposadr[model.joint(jn).id]] == pytest.approx(v, abs=1e-7)
     # joint dynamics are written, not dropped
@@ -157,7 +160,8 @@ def test_pybullet_loads_without_warnings_and_steps(exported, name):
         assert body >= 0
         assert out.strip() == "", out
         pb.setGravity(0, 0, -9.81, physicsClientId=cid)
-        info = {pb.getJointInfo(body, i, physicsClientId=cid)[1].decode(): i for i in range(pb.getNumJoints(body, physicsClientId=cid))}
+        info = {pb.getJointInfo(body, i, physicsClientId=cid)[1].decode(): i for i in range(pb.getNumJoints(body, physicsClientId=cid))
+                if pb.getJointInfo(body, i, physicsClientId=cid)[2] != pb.JOINT_FIXED}
         assert set(info) == {j.name for j in obj.joints}
         for j in obj.joints:
             ji = pb.getJointInfo(body, info[j.name], physicsClientId=cid)
@@ -216,7 +220,7 @@ def test_scale_free_defaults_simulate_at_any_size(tmp_path, name, scale):
     assert _mujoco_step(paths.urdf, obj) < 0.05
     cid = pb.connect(pb.DIRECT)
     try:
-        body = pb.loadURDF(paths.urdf, useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid)
+        body = load_pybullet(paths.urdf, cid)  # joints free but for their friction, as in MuJoCo
         pb.setGravity(0, 0, -9.81, physicsClientId=cid)
         for i, j in enumerate(obj.joints):
             pb.resetJointState(body, i, j.state_values["start"], physicsClientId=cid)
@@ -335,9 +339,10 @@ def test_visual_budget_decimates_and_keeps_texture(tmp_path):
 def test_invalid_settings_are_reported_together(tmp_path):
     obj = procedural.make("laptop", seed=0)
     with pytest.raises(ValueError) as e:
-        export(obj, str(tmp_path / "x"), ExportSettings(collision="vhacd", density=-1.0, max_ch_vertex=2))
+        export(obj, str(tmp_path / "x"), ExportSettings(collision="vhacd", mass=MassSettings(density=-1.0),
+                                                         max_ch_vertex=2))
     msg = str(e.value)
-    assert "collision" in msg and "density" in msg and "max_ch_vertex" in msg
+    assert "collision" in msg and "mass.density" in msg and "max_ch_vertex" in msg
 
 
 def test_reconstruction_like_mesh_exports_and_loads(tmp_path):
@@ -366,7 +371,7 @@ def test_reconstruction_like_mesh_exports_and_loads(tmp_path):
     assert rep.mass_source == "hulls" and rep.textured
     hull = trimesh.load(os.path.join(paths.assets_dir, "ball_collision_0.obj"), force="mesh")  # vertex-capped hull
     assert len(hull.vertices) <= 64
-    assert rep.mass == pytest.approx(300.0 * hull.volume, rel=1e-5)
+    assert rep.mass == pytest.approx(MassSettings().density * hull.volume, rel=1e-5)
     model, out = capture_fds(lambda: mujoco.MjModel.from_xml_path(paths.scene_xml))
     assert "warning" not in out.lower()
     assert _mujoco_step(paths.scene_xml, obj, seconds=2.0) < 0.02

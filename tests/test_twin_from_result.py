@@ -3,12 +3,14 @@ non-zero canonical state, vertex colours) comes back as the same model and expor
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from gear.io.result import ArticulationResult, JointResult, PartResult, mesh_relpath, save_result
+from gear.io.result import (ArticulationResult, HandleResult, JointResult, PartResult, load_result, mesh_relpath,
+                            save_result)
 from benchgen import procedural
 from twin.from_result import load_articulated
 
@@ -52,10 +54,42 @@ def test_load_articulated_recovers_q0_geometry_and_joints(result_dir):
         assert k.state_values == pytest.approx(j.state_values)
         lo, hi = min(j.state_values.values()), max(j.state_values.values())
         assert k.limits == pytest.approx((lo, hi))
-    wide = load_articulated(rdir, limit_margin=0.1)
-    lo, hi = wide.joints[0].limits
-    rng = back.joints[0].limits[1] - back.joints[0].limits[0]
-    assert (lo, hi) == pytest.approx((back.joints[0].limits[0] - 0.1 * rng, back.joints[0].limits[1] + 0.1 * rng))
+    side = "right" if obj.joints[0].origin[0] > obj.parts[1].mesh.centroid[0] else "left"  # front faces -y
+    assert [p.name for p in back.parts] == ["base", f"door_{side}"] and back.joints[0].name == f"door_{side}_joint"
+    assert back.meta["result_links"] == {"static": "base", "dynamic_1": f"door_{side}"}
+
+
+def _reversed_result(obj, out_dir: str, closed_state: str | None) -> str:
+    """``obj``'s result with its joint written the other way round (axis flipped, the closed state at the
+    larger value, q = 0 at the open 'end'), as a reconstruction may give it; a handle in the canonical frame."""
+    rdir = write_result(obj, out_dir, canonical="end")
+    res = load_result(rdir)
+    j = obj.joints[0]
+    q_open = j.state_values["end"]
+    jr = replace(res.joints[0], axis=tuple(-np.asarray(j.axis)), state_values={"start": q_open, "end": 0.0},
+                 closed_state=closed_state)
+    h = obj.parts[1].handle
+    T = j.transform(q_open)  # q = 0 (closed) -> the canonical 'end' pose
+    hr = HandleResult(1, tuple(T[:3, :3] @ h.position + T[:3, 3]), tuple(T[:3, :3] @ h.approach),
+                      tuple(T[:3, :3] @ h.axis), h.width, h.length, h.standoff, "protrusion")
+    save_result(replace(res, joints=(jr,), handles=(hr,)), rdir)
+    return rdir
+
+
+@pytest.mark.parametrize("closed", [None, "start"])
+def test_q0_is_closed_and_opening_is_positive(tmp_path, closed):
+    """A joint whose closed state sits at its upper value comes back re-zeroed: q = 0 closed (the model's
+    geometry at the closed pose), axis flipped, opening positive; decided from the meshes when the result
+    does not say. The result's handle (canonical frame) moves to the closed pose with its part."""
+    obj = procedural.make("cabinet_door", seed=1)
+    back = load_articulated(_reversed_result(obj, str(tmp_path / "r"), closed))
+    j, k = obj.joints[0], back.joints[0]
+    np.testing.assert_allclose(k.axis, j.axis, atol=1e-9)
+    assert k.state_values == pytest.approx(j.state_values) and k.limits == pytest.approx((0.0, j.state_values["end"]))
+    np.testing.assert_allclose(np.sort(back.parts[1].mesh.vertices, 0), np.sort(obj.parts[1].mesh.vertices, 0), atol=1e-5)
+    np.testing.assert_allclose(back.parts[1].handle.position, obj.parts[1].handle.position, atol=1e-6)
+    np.testing.assert_allclose(back.parts[1].handle.approach, obj.parts[1].handle.approach, atol=1e-6)
+    assert back.meta["closed_states"] == {"dynamic_1": "start"}
 
 
 def _invoke(args):
@@ -86,6 +120,20 @@ def test_cli_export_writes_loadable_asset(result_dir, tmp_path):
     assert "/captures/cabinet_door" in readme and jn in readme
     again = _invoke(["export", rdir, "-o", str(urdf)])  # existing folder, no --overwrite
     assert again.exit_code == 2
+
+
+def test_cli_export_renames_parts_by_the_results_names(result_dir, tmp_path):
+    import mujoco
+
+    _, rdir = result_dir
+    urdf = tmp_path / "n" / "asset.urdf"
+    r = _invoke(["export", rdir, "-o", str(urdf), "--set", "export.collision=none",
+                 "--set", "export.names=dynamic_1:front_door"])
+    assert r.exit_code == 0, r.output
+    model = mujoco.MjModel.from_xml_path(str(urdf.with_suffix(".xml")))
+    assert model.jnt_bodyid[model.joint("front_door_joint").id] == model.body("front_door").id
+    bad = _invoke(["export", rdir, "-o", str(tmp_path / "m" / "asset.urdf"), "--set", "export.names=lid:x"])
+    assert bad.exit_code != 0
 
 
 def test_cli_export_recenter_records_transform(result_dir, tmp_path):

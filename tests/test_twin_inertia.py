@@ -8,7 +8,11 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from twin.inertia import is_physical, make_physical, part_inertial, shift_inertia
+from gear_twin.config import apply_overrides, parse_set
+from twin.export import export
+from twin.inertia import is_physical, make_physical, part_inertial, shift_inertia, unit_density_properties
+from twin.model import ArticulatedObject, Joint, Part
+from twin.settings import ExportSettings, MassSettings
 
 
 def box_inertia(m, a, b, c):
@@ -87,12 +91,10 @@ def test_exported_inertial_matches_model(tmp_path):
     import mujoco
 
     from benchgen import procedural
-    from twin.export import export
     from twin.meshes import solid_components
-    from twin.settings import ExportSettings
 
     obj = procedural.make("cabinet_door", seed=0)
-    paths = export(obj, str(tmp_path / "c"), ExportSettings(collision="convex_hull", density=450.0))
+    paths = export(obj, str(tmp_path / "c"), ExportSettings(collision="convex_hull", mass=MassSettings(density=450.0)))
     model = mujoco.MjModel.from_xml_path(paths.mjcf)
     door = obj.parts[1]
     vol = sum(s.volume for s in solid_components(door.mesh))
@@ -100,3 +102,57 @@ def test_exported_inertial_matches_model(tmp_path):
     for b in range(1, model.nbody):
         w = model.body_inertia[b]
         assert (w > 0).all() and w.sum() >= 2 * w.max() * (1 - 1e-6)
+
+
+def test_union_of_overlapping_pieces_counts_shared_volume_once():
+    """Slab boxes overlap where panels meet: pairs and triples are taken out (inclusion-exclusion)."""
+    a = trimesh.creation.box(bounds=[[0, 0, 0], [1.0, 0.1, 0.1]])  # three bars meeting at a corner cube
+    b = trimesh.creation.box(bounds=[[0, 0, 0], [0.1, 1.0, 0.1]])
+    c = trimesh.creation.box(bounds=[[0, 0, 0], [0.1, 0.1, 1.0]])
+    vol, com, I = unit_density_properties([a, b, c])
+    assert vol == pytest.approx(3 * 0.01 - 3 * 0.001 + 0.001, rel=1e-9)
+    union = trimesh.boolean.union([a, b, c], engine="manifold")  # the exact solid
+    assert union.volume == pytest.approx(vol, rel=1e-6)
+    np.testing.assert_allclose(com, union.center_mass, atol=1e-7)
+    np.testing.assert_allclose(I, union.moment_inertia, rtol=1e-6, atol=1e-12)
+    summed, _, _ = unit_density_properties([a, b, c], overlaps=False)
+    assert summed == pytest.approx(0.03)
+
+
+def _two_boxes():
+    base = trimesh.creation.box(bounds=[[-0.5, -0.5, 0.0], [0.5, 0.5, 0.2]])  # 0.2 m^3
+    lid = trimesh.creation.box(bounds=[[-0.5, -0.5, 0.2], [0.5, 0.5, 0.25]])  # 0.05 m^3
+    j = Joint("lid_joint", "revolute", 0, 1, np.array([1.0, 0, 0]), np.array([0, 0.5, 0.2]), (0.0, 1.0),
+              {"start": 0.0, "end": 1.0})
+    meta = {"result_links": {"dynamic_1": "lid"}}
+    return ArticulatedObject("box", (Part("base", base), Part("lid", lid)), (j,), meta=meta)
+
+
+def test_mass_default_density_part_overrides_and_total(tmp_path):
+    obj = _two_boxes()
+
+    def masses(**kw):
+        rep = export(obj, str(tmp_path / str(len(list(tmp_path.iterdir())))),
+                     ExportSettings(collision="components", mass=MassSettings(**kw))).report.parts
+        return rep["base"].mass, rep["lid"].mass, rep["lid"].mass_rule
+
+    assert masses()[:2] == pytest.approx((0.2 * 600.0, 0.05 * 600.0))  # wood-like default
+    assert masses(part_density="dynamic_1:200")[:2] == pytest.approx((120.0, 10.0))  # by the reconstruction's name
+    b, l, rule = masses(part_mass="lid:3.5")
+    assert (b, l, rule) == (pytest.approx(120.0), pytest.approx(3.5), "part_mass")
+    b, l, _ = masses(total_mass=50.0)
+    assert (b, l) == (pytest.approx(40.0), pytest.approx(10.0))  # shares by volume x density
+    b, l, _ = masses(total_mass=50.0, part_mass="lid:5")
+    assert (b, l) == (pytest.approx(45.0), pytest.approx(5.0))  # the rest of the total to the others
+    with pytest.raises(ValueError, match="no part called 'door'.*base"):
+        masses(part_mass="door:3")
+    with pytest.raises(ValueError, match="part:value"):
+        masses(part_density="lid=3")
+    with pytest.raises(ValueError, match="leave nothing"):
+        masses(total_mass=4.0, part_mass="lid:5")
+
+
+def test_mass_settings_from_the_command_line():
+    s = apply_overrides(ExportSettings(), parse_set(["export.mass.part_density=door_left:450,base:700",
+                                                    "export.mass.total_mass=25"])["export"])
+    assert s.mass.part_density == "door_left:450,base:700" and s.mass.total_mass == 25.0

@@ -12,7 +12,7 @@ import pytest
 from benchgen import procedural
 from gear_twin.config import apply_overrides, parse_set
 from twin.export import export
-from twin.report import ExportReport, JointRecord, PartRecord
+from twin.report import ExportReport, HandleRecord, JointRecord, PartRecord
 from twin.settings import CoacdSettings, DynamicsSettings, ExportSettings, flat_items, validate_settings
 
 
@@ -26,12 +26,13 @@ def test_report_round_trips_through_its_json(drawer):
     obj, paths = drawer
     path = paths.readme.replace("README.md", "export_report.json")
     raw = json.load(open(path))
-    assert list(raw) == ["meta", "degraded", "notes", "parts", "joints", "world_from_capture", "geom_part"]
+    assert list(raw) == ["meta", "degraded", "notes", "parts", "joints", "world_from_capture", "geom_part", "handles"]
     back = ExportReport.load(path)
     assert back.to_json() == paths.report.to_json() == raw
     assert isinstance(back.parts["drawer"], PartRecord) and isinstance(back.joints[obj.joints[0].name], JointRecord)
     assert back.world_from_capture.shape == (4, 4)
     assert back.states() == {s: obj.qpos(s) for s in obj.states}
+    assert isinstance(back.handles["drawer_handle"], HandleRecord) and back.handles["drawer_handle"].part == "drawer"
 
 
 def test_report_from_older_json_ignores_the_settings_it_carried(drawer):
@@ -43,12 +44,15 @@ def test_report_from_older_json_ignores_the_settings_it_carried(drawer):
 def test_readme_lists_nested_settings_dotted(drawer):
     _, paths = drawer
     text = open(paths.readme).read()
-    assert "coacd.threshold = 0.08" in text and "dynamics.damping = 0.5" in text and "max_convex_hull = 16" in text
+    assert "coacd.threshold = 0.05" in text and "dynamics.damping_time_s = 0.5" in text and "max_convex_hull = 32" in text
+    assert "mass.density = 600.0" in text and "slabs.plane_tol = 0.004" in text
+    assert "limits.margin_deg = 3.0" in text
 
 
 def test_nested_settings_take_tables_and_dotted_sets():
-    s = apply_overrides(ExportSettings(), {"coacd": {"threshold": 0.05}, **parse_set(["export.dynamics.damping=0.25"])["export"]})
-    assert s.coacd == CoacdSettings(threshold=0.05) and s.dynamics == DynamicsSettings(damping=0.25)
+    s = apply_overrides(ExportSettings(), {"coacd": {"threshold": 0.02},
+                                           **parse_set(["export.dynamics.damping_time_s=0.25"])["export"]})
+    assert s.coacd == CoacdSettings(threshold=0.02) and s.dynamics == DynamicsSettings(damping_time_s=0.25)
     s = apply_overrides(ExportSettings(), {"coacd.time_limit_s": "5"})
     assert s.coacd.time_limit_s == 5.0
     with pytest.raises(ValueError, match="time_limt_s"):
@@ -58,11 +62,11 @@ def test_nested_settings_take_tables_and_dotted_sets():
 
 
 def test_invalid_nested_settings_are_named_dotted():
-    bad = ExportSettings(coacd=CoacdSettings(time_limit_s=0.0, workers=0), dynamics=DynamicsSettings(damping=-1.0))
+    bad = ExportSettings(coacd=CoacdSettings(time_limit_s=0.0, workers=0), dynamics=DynamicsSettings(friction=-1.0))
     with pytest.raises(ValueError) as e:
         validate_settings(bad)
     msg = str(e.value)
-    assert "coacd.time_limit_s" in msg and "coacd.workers" in msg and "dynamics.damping" in msg
+    assert "coacd.time_limit_s" in msg and "coacd.workers" in msg and "dynamics.friction" in msg
 
 
 def _loaded(imports: str, watch: tuple[str, ...]) -> list[str]:

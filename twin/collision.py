@@ -1,8 +1,22 @@
-"""Collision geometry per part: CoACD approximate convex decomposition (in a subprocess with a time
-limit) or the plain convex hull, with hull-count and hull-vertex caps suitable for MuJoCo and PyBullet.
+"""Collision geometry per part, with hull-count and hull-vertex caps suitable for MuJoCo and PyBullet.
 
-Every degradation (CoACD timed out / failed / missing) is logged and returned as a
-note so the exporter can record it in ``ExportReport.degraded``.
+``collision = "coacd"`` (the default) follows the visual surface:
+
+1. the cleaned part mesh (no decimation, no manifold re-meshing: both move the surface) is searched for
+   thin planar panels, each fitted with a box (``twin.slabs``);
+2. a handle (``Part.handle``) keeps hulls of its own: the part of the protrusion in front of the outer
+   face, leaving the gap behind it free for fingers;
+3. what neither explains is split into connected pieces; a piece whose convex hull lies on it within the
+   plane tolerance is that hull; a closed piece is decomposed by CoACD (no manifold pre-processing, in a
+   subprocess with a time limit; bisected when it fails, noted); an open piece (the usual leftover of a
+   TSDF surface: CoACD without re-meshing stalls on those, and re-meshing inflates them) is bisected until
+   each part's hull lies on it; pieces too small to matter are dropped, largest kept first within the
+   hull cap.
+
+Other methods: 'components' (one hull per closed piece: exact for parts made of convex primitives),
+'convex_hull', 'none'. With ``slabs.enabled = false`` CoACD decomposes the whole part (decimated to
+``coacd.max_faces``). Every degradation (CoACD timed out / failed / missing, pieces dropped) is logged
+and returned as a note so the exporter can record it in ``ExportReport.degraded``.
 
 CoACD itself runs in ``python -m twin.coacd_worker IN.npz OUT.npz PARAMS.json`` (a process that can be
 killed at the time limit).
@@ -22,8 +36,11 @@ import fast_simplification
 import numpy as np
 import trimesh
 
+from twin.convex import convex_hull as hull_of
 from twin.meshes import clean_mesh, decimate, solid_components
+from twin.model import Handle
 from twin.settings import ExportSettings
+from twin.slabs import fit_slabs, slab_solid
 
 log = logging.getLogger(__name__)
 
@@ -33,33 +50,39 @@ class CollisionResult:
     """Hulls of one part and how they were made."""
 
     hulls: tuple = field(repr=False)
-    """Convex ``trimesh.Trimesh`` pieces in the same frame as the input mesh."""
+    """Convex ``trimesh.Trimesh`` pieces in the same frame as the input mesh: slab boxes first, then
+    handle hulls, then the rest."""
     method: str
-    """'coacd', 'convex_hull' or 'none'."""
+    """'slabs' (boxes + hulls + CoACD on the rest), 'coacd', 'components', 'convex_hull' or 'none'."""
     seconds: float
     """Wall time spent."""
     notes: tuple[str, ...] = ()
-    """Degradations (fallbacks, caps applied), human-readable."""
+    """Degradations (CoACD fallbacks, boxes over the cap), human-readable."""
+    info: tuple[str, ...] = ()
+    """Routine notes (leftover pieces that got no hull within the cap), human-readable."""
+    boxes: int = 0
+    """How many of ``hulls`` are slab boxes."""
+    handle_hulls: int = 0
+    """How many of ``hulls`` (after the boxes) hold the handle."""
 
 
-def part_collision(mesh: trimesh.Trimesh, settings: ExportSettings, name: str = "part") -> CollisionResult:
-    """Collision hulls for one part mesh following ``settings.collision``:
-
-    - 'coacd': CoACD decomposition (time-limited subprocess; convex hull on failure, noted);
-    - 'components': one hull per closed piece (exact for parts made of convex primitives);
-    - 'convex_hull': one hull of the whole part;
-    - 'none': no collision geometry.
-    Hulls are capped to ``max_convex_hull`` (the smallest merged into one hull) and ``max_ch_vertex``."""
+def part_collision(mesh: trimesh.Trimesh, settings: ExportSettings, name: str = "part",
+                   handle: Handle | None = None) -> CollisionResult:
+    """Collision hulls for one part mesh following ``settings.collision`` (see the module doc). ``handle``:
+    the part's grasp in the mesh's frame, kept in hulls of its own. Hulls are capped to
+    ``max_convex_hull`` and ``max_ch_vertex``."""
     t0 = time.perf_counter()
     if settings.collision == "none":
         return CollisionResult((), "none", 0.0)
     m = clean_mesh(mesh)
+    if settings.collision == "coacd" and settings.slabs.enabled:
+        return _slab_collision(m, settings, name, handle, t0)
     notes: list[str] = []
     method = settings.collision
     hulls: list = []
     if method == "coacd":
         src = m
-        if len(m.faces) > settings.coacd.max_faces:  # collision needs no fine detail; CoACD time grows with faces
+        if len(m.faces) > settings.coacd.max_faces:  # CoACD time grows with faces
             src = decimate(m, settings.coacd.max_faces)
             log.info("%s: %d faces decimated to %d before CoACD", name, len(m.faces), len(src.faces))
         hulls, note = run_coacd_limited(src, settings)
@@ -84,15 +107,175 @@ def part_collision(mesh: trimesh.Trimesh, settings: ExportSettings, name: str = 
     return CollisionResult(tuple(capped), method, time.perf_counter() - t0, tuple(notes))
 
 
+def _slab_collision(m: trimesh.Trimesh, settings: ExportSettings, name: str, handle: Handle | None,
+                    t0: float) -> CollisionResult:
+    """Boxes for the panels, hulls of their own for the handle, hulls or CoACD for each leftover piece."""
+    s = settings.slabs
+    tol = s.plane_tol * float(np.linalg.norm(m.extents))
+    m = fine_mesh(m, 4.0 * tol)
+    grip, grip_hulls = handle_hulls(m, handle, tol) if handle is not None else (np.zeros(len(m.faces), bool), [])
+    fit = fit_slabs(m, s, exclude=grip)
+    V = np.asarray(m.vertices) @ fit.frame  # [V, 3] frame coordinates
+    boxes = [slab_solid(b, V, tol) for b in fit.slabs]
+    cap = settings.max_convex_hull if settings.max_convex_hull > 0 else 10 ** 6
+    notes: list[str] = []
+    if len(boxes) + len(grip_hulls) > cap:
+        notes.append(f"{name}: {len(boxes)} slab boxes and {len(grip_hulls)} handle hulls over the cap of {cap}; "
+                     f"the {len(boxes) + len(grip_hulls) - cap} smallest boxes dropped")
+        log.warning(notes[-1])
+        boxes = boxes[: max(0, cap - len(grip_hulls))]
+    deadline = t0 + settings.coacd.time_limit_s
+    info: list[str] = []
+    rest = leftover_hulls(m, fit.leftover & ~grip, settings, cap - len(boxes) - len(grip_hulls), name, tol,
+                          deadline, notes, info)
+    hulls = boxes + grip_hulls + rest
+    if not hulls:
+        hulls = [convex_hull(m)]
+        notes.append(f"{name}: no slab or piece found; the convex hull of the part")
+    capped = [cap_hull_vertices(h, settings.max_ch_vertex) for h in hulls]
+    return CollisionResult(tuple(capped), "slabs", time.perf_counter() - t0, tuple(notes), tuple(info), len(boxes),
+                           len(grip_hulls))
+
+
+def fine_mesh(m: trimesh.Trimesh, max_edge: float) -> trimesh.Trimesh:
+    """The mesh with long edges subdivided to at most ``max_edge`` (the plane rasters of ``twin.planes``
+    sample faces at their corners: a box of 12 triangles would leave its faces empty). Reconstructed
+    meshes are already finer and come back unchanged."""
+    edges = np.asarray(m.edges_unique_length)
+    if not len(edges) or edges.max() <= max_edge:
+        return m
+    V, F = trimesh.remesh.subdivide_to_size(np.asarray(m.vertices), np.asarray(m.faces), max_edge, max_iter=12)
+    return trimesh.Trimesh(V, F, process=True)
+
+
+def handle_hulls(m: trimesh.Trimesh, h: Handle, tol: float) -> tuple[np.ndarray, list]:
+    """([F] bool: the faces of the handle's protrusion, [hull]) for a handle given in the mesh's frame. The
+    outer face's level is read off the mesh around the handle's footprint; the protrusion is what lies in
+    front of it by more than ``tol`` within the footprint (``length`` × ``width``, plus 2 tol), and its
+    hull keeps only the front half of the protrusion's height (at least 2 tol), so a finger fits behind.
+    No protrusion taller than 2 tol: no faces, no hull."""
+    a = np.asarray(h.approach, float) / np.linalg.norm(h.approach)
+    x = np.asarray(h.axis, float) - a * float(np.dot(h.axis, a))
+    x /= max(np.linalg.norm(x), 1e-12)
+    y = np.cross(a, x)
+    rel = np.asarray(m.vertices) - np.asarray(h.position, float)  # [V, 3]
+    hv, xv, yv = rel @ a, rel @ x, rel @ y  # [V] height (into the face), across, along the handle
+    hx, hy = 0.5 * float(h.width) + 2 * tol, 0.5 * float(h.length) + 2 * tol
+    foot = (np.abs(xv) <= hx) & (np.abs(yv) <= hy)
+    ring = ~foot & (np.abs(xv) <= hx + 10 * tol) & (np.abs(yv) <= hy + 10 * tol) & (hv > -4 * tol)
+    none = np.zeros(len(m.faces), bool), []
+    if ring.sum() < 10 or foot.sum() < 4:
+        return none
+    face = float(np.percentile(hv[ring], 5)) + tol  # the outer face around the handle (nearest level)
+    pro = foot & (hv < face - tol)  # [V]
+    if pro.sum() < 4 or face - hv[pro].min() < 2 * tol:
+        return none
+    faces = pro[np.asarray(m.faces)].all(axis=1)
+    keep = pro & (hv <= face - max(2 * tol, 0.5 * (face - hv[pro].min())))
+    if keep.sum() < 4:
+        return faces, []
+    try:
+        hull = convex_hull(_points_mesh(np.asarray(m.vertices)[keep]))
+    except Exception:  # noqa: BLE001 - qhull on a flat set of points: no hull, the face's box covers it
+        return faces, []
+    return faces, [hull] if hull.volume > 0 else []
+
+
+def leftover_hulls(m: trimesh.Trimesh, mask: np.ndarray, settings: ExportSettings, budget: int, name: str,
+                   tol: float, deadline: float, notes: list[str], info: list[str]) -> list:
+    """Hulls for the faces ``mask`` [F] no box explains: one per connected piece whose hull lies on the
+    piece (90% of the hull's surface within 2 tol of it), CoACD for the others; pieces smaller than
+    ``slabs.min_piece`` (of the diagonal squared) dropped; largest first, at most ``budget`` hulls.
+    Fallbacks go to ``notes``, pieces left without a hull to ``info``."""
+    if not mask.any():
+        return []
+    diag = float(np.linalg.norm(m.extents))
+    sub = m.submesh([np.flatnonzero(mask)], append=True)
+    pieces = sorted((p for p in sub.split(only_watertight=False) if p.area >= settings.slabs.min_piece * diag ** 2),
+                    key=lambda p: -p.area)
+    hulls: list = []
+    for k, piece in enumerate(pieces):
+        if len(hulls) >= budget:
+            info.append(f"{name}: hull cap of {settings.max_convex_hull} reached; {len(pieces) - k} small "
+                        "leftover surface pieces got no collision hull")
+            log.info(info[-1])
+            break
+        hulls += _piece_hulls(piece, settings, budget - len(hulls), name, tol, deadline, notes)
+    return hulls
+
+
+def _piece_hulls(piece: trimesh.Trimesh, settings: ExportSettings, budget: int, name: str, tol: float,
+                 deadline: float, notes: list[str]) -> list:
+    """The piece's hull if it lies on the piece; else a closed piece goes to CoACD (time-limited; bisected when
+    CoACD fails or its time is spent, noted) and an open one (the usual leftover of a TSDF surface, on which
+    CoACD without manifold re-meshing stalls) is bisected until each part's hull lies on it."""
+    try:
+        hull = convex_hull(piece)
+    except Exception:  # noqa: BLE001 - a flat or degenerate piece: nothing to collide with
+        return []
+    if hull.volume <= 0:
+        return []
+    if _hull_gap(hull, piece) <= 2 * tol or budget < 2 or len(piece.faces) < 8:
+        return [hull]
+    if not piece.is_watertight:
+        return bisect_hulls(piece, tol, budget)
+    left = min(deadline - time.perf_counter(), settings.coacd.piece_time_limit_s)
+    note = "the CoACD time limit is spent"
+    if left > 1.0:
+        hulls, note = run_coacd_limited(piece, settings, limit=left, max_hulls=budget)
+        if not note:
+            return hulls[:budget]
+    notes.append(f"{name}: {note} on a leftover piece of {len(piece.faces)} faces; bisected into hulls instead")
+    log.info(notes[-1])
+    return bisect_hulls(piece, tol, budget)
+
+
+def bisect_hulls(piece: trimesh.Trimesh, tol: float, budget: int, depth: int = 6) -> list:
+    """Hulls of a surface piece split in two across its longest direction (through its area centroid) until
+    each part's hull lies on it within 2 tol, the part is tiny, or ``budget`` / ``depth`` run out. Needs
+    no manifold input and adds no volume beyond each part's hull."""
+    try:
+        hull = convex_hull(piece)
+    except Exception:  # noqa: BLE001 - flat or degenerate: no volume to collide with
+        return []
+    if depth == 0 or budget < 2 or len(piece.faces) < 8 or _hull_gap(hull, piece) <= 2 * tol:
+        return [hull] if hull.volume > 0 else []
+    c, w = np.asarray(piece.triangles_center), np.asarray(piece.area_faces)  # [F, 3], [F]
+    n = np.asarray(piece.face_normals)
+    mu = (w[:, None] * c).sum(0) / max(w.sum(), 1e-30)
+    n_mean = (w[:, None] * n).sum(0) / max(w.sum(), 1e-30)
+    bend, spread = _principal(n - n_mean, w)  # a curved piece: cut across the way its normals turn
+    across, _ = _principal(c - mu, w)  # a flat one (an L, a ring): across its longest extent
+    side = (c - mu) @ (bend if spread > 0.01 else across) > 0
+    if side.all() or not side.any():
+        return [hull] if hull.volume > 0 else []
+    halves = [piece.submesh([np.flatnonzero(m)], append=True) for m in (side, ~side)]
+    first = bisect_hulls(halves[0], tol, budget // 2, depth - 1)
+    return first + bisect_hulls(halves[1], tol, budget - len(first), depth - 1)
+
+
+def _principal(x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, float]:
+    """(unit direction of largest weighted spread of x [N, 3], its variance)."""
+    _, sv, vt = np.linalg.svd(np.sqrt(w / max(w.sum(), 1e-30))[:, None] * x, full_matrices=False)
+    return vt[0], float(sv[0] ** 2)
+
+
+def _hull_gap(hull: trimesh.Trimesh, piece: trimesh.Trimesh, samples: int = 300) -> float:
+    """90th percentile distance from points spread over the hull's surface to the piece's surface."""
+    pts = np.asarray(trimesh.sample.sample_surface(hull, samples, seed=0)[0])
+    if not len(pts):
+        return 0.0
+    near, _, _ = trimesh.proximity.closest_point(piece, pts)
+    return float(np.percentile(np.linalg.norm(pts - near, axis=1), 90))
+
+
 def _points_mesh(p: np.ndarray) -> trimesh.PointCloud:
     return trimesh.PointCloud(p)
 
 
-def convex_hull(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
-    """Convex hull of the mesh vertices (qhull), outward facing."""
-    h = trimesh.convex.convex_hull(np.asarray(mesh.vertices))
-    h.fix_normals()
-    return h
+def convex_hull(mesh) -> trimesh.Trimesh:
+    """Convex hull of the mesh (or point cloud) vertices (qhull), outward facing."""
+    return hull_of(np.asarray(mesh.vertices))
 
 
 def cap_hull_vertices(hull: trimesh.Trimesh, max_vertices: int) -> trimesh.Trimesh:
@@ -125,12 +308,13 @@ def _farthest_points(p: np.ndarray, k: int) -> np.ndarray:
     return p[idx]
 
 
-def coacd_params(settings: ExportSettings) -> dict:
-    """The CoACD keyword arguments taken from the export settings."""
+def coacd_params(settings: ExportSettings, max_hulls: int | None = None) -> dict:
+    """The CoACD keyword arguments taken from the export settings (``max_hulls``: a smaller hull cap)."""
     c = settings.coacd
     return {
         "threshold": float(c.threshold),
-        "max_convex_hull": int(settings.max_convex_hull),
+        "max_convex_hull": int(settings.max_convex_hull if max_hulls is None else max_hulls),
+        "preprocess_mode": str(c.preprocess_mode),
         "max_ch_vertex": int(settings.max_ch_vertex),
         "preprocess_resolution": int(c.preprocess_resolution),
         "resolution": int(c.resolution),
@@ -141,16 +325,17 @@ def coacd_params(settings: ExportSettings) -> dict:
     }
 
 
-def run_coacd_limited(mesh: trimesh.Trimesh, settings: ExportSettings) -> tuple[list, str | None]:
-    """CoACD in a child process killed after ``settings.coacd.time_limit_s``.
+def run_coacd_limited(mesh: trimesh.Trimesh, settings: ExportSettings, limit: float | None = None,
+                      max_hulls: int | None = None) -> tuple[list, str | None]:
+    """CoACD in a child process killed after ``limit`` s (default ``settings.coacd.time_limit_s``).
 
     Returns (hulls, None) on success, or ([], reason) when it timed out / failed / is not installed."""
-    limit = settings.coacd.time_limit_s
+    limit = settings.coacd.time_limit_s if limit is None else limit
     with tempfile.TemporaryDirectory(prefix="coacd_") as tmp:
         src, dst, prm = (os.path.join(tmp, n) for n in ("in.npz", "out.npz", "params.json"))
         np.savez(src, vertices=np.asarray(mesh.vertices, np.float64), faces=np.asarray(mesh.faces, np.int64))
         with open(prm, "w") as f:
-            json.dump(coacd_params(settings), f)
+            json.dump(coacd_params(settings, max_hulls), f)
         cmd = [sys.executable, "-m", "twin.coacd_worker", src, dst, prm]
         env = dict(os.environ, OMP_NUM_THREADS=str(max(1, settings.coacd.threads)))
         try:

@@ -26,17 +26,19 @@ import trimesh
 
 from twin.collision import CollisionResult, part_collision
 from twin.inertia import part_inertial
-from twin.layout import AssetLayout, AssetPaths, JointAsset, PartAsset, geom_names
+from twin.joints import add_headroom, handle_record, handle_site, joint_asset
+from twin.layout import AssetLayout, AssetPaths, PartAsset, geom_names, handle_name
+from twin.mass import MassPlan, mass_factors, mass_plan
 from twin.meshes import clean_mesh, decimate, seen_faces, write_obj_plain, write_visual
 from twin.mjcf import write_mjcf, write_scene
-from twin.model import ArticulatedObject, Joint
+from twin.model import ArticulatedObject, Handle
+from twin.naming import apply_names
 from twin.readme import write_readme
-from twin.report import ExportReport, JointRecord, PartRecord
-from twin.settings import DynamicsSettings, ExportSettings, validate_settings
+from twin.report import ExportReport, PartRecord
+from twin.settings import ExportSettings, validate_settings
 from twin.urdf import write_urdf
 
 log = logging.getLogger(__name__)
-GRAVITY = 9.81
 
 
 def export(obj: ArticulatedObject, out_dir: str, settings: ExportSettings = ExportSettings(),
@@ -48,14 +50,19 @@ def export(obj: ArticulatedObject, out_dir: str, settings: ExportSettings = Expo
     stem = urdf_name[: -len(".urdf")]
     obj.validate()
     validate_settings(settings)
+    obj = apply_names(obj, settings.names)
     assets = os.path.join(out_dir, "assets")
     os.makedirs(assets, exist_ok=True)
-    layout, report = build_layout(obj, assets, settings)
+    layout, report, points = build_layout(obj, assets, settings)
     paths = AssetPaths(
         urdf=os.path.join(out_dir, urdf_name), mjcf=os.path.join(out_dir, f"{stem}.xml"),
         scene_xml=os.path.join(out_dir, "scene.xml"), readme=os.path.join(out_dir, "README.md"),
         assets_dir=assets, report=report,
     )
+    write_mjcf(layout, paths.mjcf)  # the hinge sweep compiles it; rewritten with the final limits
+    layout, joints = add_headroom(layout, report.joints, points, paths.mjcf, settings)
+    paths = replace(paths, report=replace(report, joints=joints))
+    report = paths.report
     write_urdf(layout, paths.urdf)
     write_mjcf(layout, paths.mjcf)
     write_scene(layout, paths.scene_xml, os.path.basename(paths.mjcf))
@@ -89,14 +96,6 @@ def _dfs_order(obj: ArticulatedObject) -> list[int]:
     return order
 
 
-def _subtree(obj: ArticulatedObject, i: int) -> list[int]:
-    out = [i]
-    for j in obj.joints:
-        if j.parent == i:
-            out += _subtree(obj, j.child)
-    return out
-
-
 def _body_mesh(obj: ArticulatedObject, i: int, pos: np.ndarray, T: np.ndarray) -> trimesh.Trimesh:
     """Part i's mesh in its body frame (world -> asset world ``T`` -> minus the body origin ``pos``)."""
     M = np.eye(4)
@@ -106,13 +105,24 @@ def _body_mesh(obj: ArticulatedObject, i: int, pos: np.ndarray, T: np.ndarray) -
     return mesh
 
 
-def _collisions(obj: ArticulatedObject, meshes: dict, settings: ExportSettings) -> dict[int, CollisionResult]:
-    """part index -> CollisionResult; CoACD parts run concurrently (``coacd.workers`` processes), each
-    with its own time limit."""
+def _collisions(obj: ArticulatedObject, meshes: dict, pos: dict, T: np.ndarray,
+                settings: ExportSettings) -> dict[int, CollisionResult]:
+    """part index -> CollisionResult (a part's handle, moved into its body frame, keeps hulls of its own);
+    CoACD parts run concurrently (``coacd.workers`` processes), each with its own time limit."""
     workers = max(1, int(settings.coacd.workers)) if settings.collision == "coacd" else 1
     with ThreadPoolExecutor(max_workers=workers) as pool:  # threads only wait on the CoACD processes
-        futures = {i: pool.submit(part_collision, m, settings, obj.parts[i].name) for i, m in meshes.items()}
+        futures = {i: pool.submit(part_collision, m, settings, obj.parts[i].name,
+                                  _body_handle(obj.parts[i].handle, pos[i], T)) for i, m in meshes.items()}
         return {i: f.result() for i, f in futures.items()}
+
+
+def _body_handle(h: Handle | None, pos: np.ndarray, T: np.ndarray) -> Handle | None:
+    """A model handle (world frame at q = 0) in the body frame at ``pos`` of the asset world ``T`` [4, 4]."""
+    if h is None:
+        return None
+    R = T[:3, :3]
+    return replace(h, position=R @ np.asarray(h.position, float) + T[:3, 3] - pos,
+                   approach=R @ np.asarray(h.approach, float), axis=R @ np.asarray(h.axis, float))
 
 
 @dataclass(frozen=True)
@@ -128,8 +138,9 @@ class _BuiltPart:
 
 
 def _part_asset(obj: ArticulatedObject, i: int, pos: np.ndarray, mesh: trimesh.Trimesh, col: CollisionResult,
-                assets: str, settings: ExportSettings) -> _BuiltPart:
-    """Write one part's visual and collision meshes; its PartAsset (mass from density) and report record."""
+                assets: str, settings: ExportSettings, plan: MassPlan) -> _BuiltPart:
+    """Write one part's visual and collision meshes; its PartAsset (mass = closed volume × the plan's
+    density; ``_fix_masses`` applies given masses) and report record."""
     t0 = time.perf_counter()
     part = obj.parts[i]
     degraded, notes = [], []
@@ -150,9 +161,9 @@ def _part_asset(obj: ArticulatedObject, i: int, pos: np.ndarray, mesh: trimesh.T
     for k, h in enumerate(col.hulls):
         files.append(f"{part.name}_collision_{k}.obj")
         write_obj_plain(os.path.join(assets, files[-1]), h)
-    density = part.density if part.density is not None else settings.density
-    inert = part_inertial(clean_mesh(mesh), col.hulls, density)
+    inert = part_inertial(clean_mesh(mesh), col.hulls, plan.density[i])
     degraded.extend(col.notes)
+    notes.extend(col.info)
     if inert.source != "mesh":
         notes.append(f"{part.name}: visual mesh not watertight, mass from {inert.source}")
         log.info(notes[-1])
@@ -160,81 +171,64 @@ def _part_asset(obj: ArticulatedObject, i: int, pos: np.ndarray, mesh: trimesh.T
         input_faces=n_in, visual_faces=sum(p.num_faces for p in pieces), visual_files=tuple(p.mesh_file for p in pieces),
         textured=any(p.texture_file for p in pieces), collision=col.method, hulls=len(col.hulls), mass=inert.mass,
         volume=inert.volume, mass_source=inert.source, body_pos=tuple(pos.tolist()),
-        seconds=round(time.perf_counter() - t0, 3), collision_seconds=round(col.seconds, 3))
+        seconds=round(time.perf_counter() - t0, 3), collision_seconds=round(col.seconds, 3), boxes=col.boxes,
+        handle_hulls=col.handle_hulls, density=plan.density[i], mass_rule=plan.source[i])
     parent = obj.joint_of(i)
     pa = PartAsset(part.name, None if parent is None else obj.parts[parent.parent].name, pos, tuple(pieces),
                    tuple(files), inert.mass, inert.com, inert.inertia)
     return _BuiltPart(pa, mesh, record, tuple(degraded), tuple(notes))
 
 
-def _scale_masses(built: dict[int, _BuiltPart], total_mass: float) -> dict[int, _BuiltPart]:
-    """Every part's mass and inertia scaled so the masses sum to ``total_mass``."""
-    scale = float(total_mass) / sum(b.asset.mass for b in built.values())
+def _fix_masses(built: dict[int, _BuiltPart], plan: MassPlan) -> dict[int, _BuiltPart]:
+    """Parts named in ``mass.part_mass`` set to their mass, the others scaled to ``mass.total_mass`` (when
+    given); each part's inertia scales with its mass."""
+    factors = mass_factors({i: b.asset.mass for i, b in built.items()}, plan)
     out = {}
     for i, b in built.items():
-        pa = b.asset
-        out[i] = replace(b, asset=replace(pa, mass=pa.mass * scale, inertia=pa.inertia * scale),
-                         record=replace(b.record, mass=pa.mass * scale))
+        f, pa = factors[i], b.asset
+        rule = b.record.mass_rule + ("+total_mass" if plan.total is not None and i not in plan.fixed else "")
+        out[i] = replace(b, asset=replace(pa, mass=pa.mass * f, inertia=pa.inertia * f),
+                         record=replace(b.record, mass=pa.mass * f, mass_rule=rule))
     return out
 
 
-def _joint_asset(obj: ArticulatedObject, j: Joint, mass: float, size: float, diag: float,
-                 s: DynamicsSettings) -> tuple[JointAsset, list[str]]:
-    """The joint with its dynamics scaled by the moving subtree's ``mass`` and the child's ``size``; the
-    degradations (zero-width limits widened)."""
-    degraded = []
-    lo, hi = (float(v) for v in j.limits)
-    min_span = 1e-4 if j.type == "revolute" else 1e-4 * diag
-    if hi - lo < min_span:
-        mid = 0.5 * (lo + hi)
-        lo, hi = mid - min_span / 2, mid + min_span / 2
-        degraded.append(f"{j.name}: zero-width limits widened to {hi - lo:.3g}")
-    if j.type == "revolute":
-        k2, k1, vel = mass * size * size, mass * GRAVITY * size, s.velocity
-    else:
-        k2, k1, vel = mass, mass * GRAVITY, s.velocity * diag
-    ja = JointAsset(j.name, j.type, obj.parts[j.parent].name, obj.parts[j.child].name,
-                    np.asarray(j.axis, np.float64) / np.linalg.norm(j.axis), (lo, hi),
-                    s.damping * k2, s.frictionloss * k1, s.armature * k2, s.effort * k1, vel,
-                    {k: float(v) for k, v in j.state_values.items()},
-                    max(0.004, s.limit_timeconst * float(np.sqrt(size))))
-    return ja, degraded
-
-
-def _joint_record(ja: JointAsset, origin: np.ndarray) -> JointRecord:
-    return JointRecord(ja.type, ja.parent, ja.child, tuple(ja.axis.tolist()), tuple(origin.tolist()), ja.limits,
-                       ja.damping, ja.frictionloss, ja.armature, ja.state_values)
-
-
-def build_layout(obj: ArticulatedObject, assets: str, settings: ExportSettings) -> tuple[AssetLayout, ExportReport]:
-    """Write every part's meshes into ``assets`` and compute bodies, inertials and joint parameters."""
+def build_layout(obj: ArticulatedObject, assets: str,
+                 settings: ExportSettings) -> tuple[AssetLayout, ExportReport, dict[str, np.ndarray]]:
+    """Write every part's meshes into ``assets`` and compute bodies, inertials, joint parameters (limits before
+    headroom) and handle sites; also each part's mesh vertices in its body frame (name -> [V, 3])."""
     T = recenter_transform(obj, settings.recenter)
     order = _dfs_order(obj)
     pos = {0: np.zeros(3)}
     for j in obj.joints:
         pos[j.child] = (T @ np.append(np.asarray(j.origin, np.float64), 1.0))[:3]
     meshes = {i: _body_mesh(obj, i, pos[i], T) for i in order}
-    cols = _collisions(obj, meshes, settings)
-    built = {i: _part_asset(obj, i, pos[i], meshes[i], cols[i], assets, settings) for i in order}
-    if settings.total_mass is not None:
-        built = _scale_masses(built, settings.total_mass)
+    cols = _collisions(obj, meshes, pos, T, settings)
+    plan = mass_plan(obj, settings.mass)
+    built = _fix_masses({i: _part_asset(obj, i, pos[i], meshes[i], cols[i], assets, settings, plan) for i in order},
+                        plan)
     degraded = list((obj.meta or {}).get("conversion_degraded", [])) + [d for b in built.values() for d in b.degraded]
-    masses = {i: built[i].asset.mass for i in order}
+    for i in order:  # grasp sites ride on their part's body
+        if obj.parts[i].handle is not None:
+            b = built[i]
+            built[i] = replace(b, asset=replace(b.asset, handle=handle_site(obj.parts[i].handle, pos[i], T)))
+    assets_of = {i: built[i].asset for i in order}
     diag = obj.diagonal()
     joints, records = [], {}
     for i in order[1:]:
         j = obj.joint_of(i)
         size = float(np.linalg.norm(built[i].mesh.extents))
-        ja, widened = _joint_asset(obj, j, sum(masses[k] for k in _subtree(obj, i)), size, diag, settings.dynamics)
+        ja, rec, widened = joint_asset(obj, j, assets_of, size, diag, settings)
         joints.append(ja)
         degraded += widened
-        records[j.name] = _joint_record(ja, pos[i])
+        records[j.name] = rec
     parts = tuple(built[i].asset for i in order)
     report = ExportReport(
         meta=dict(obj.meta or {}), degraded=tuple(degraded), notes=tuple(n for b in built.values() for n in b.notes),
         parts={b.asset.name: b.record for b in built.values()}, joints=records, world_from_capture=T,
-        geom_part={g: pa.name for pa in parts for g in geom_names(pa)})
+        geom_part={g: pa.name for pa in parts for g in geom_names(pa)},
+        handles={handle_name(pa.name): handle_record(pa, handle_name(pa.name))
+                 for pa in parts if pa.handle is not None})
     floor = min(float((obj.bounds(s)[0] + T[:3, 3])[2]) for s in obj.states)
     layout = AssetLayout(settings.name or obj.name, parts, tuple(joints), tuple(obj.states), settings.self_collision,
                          diag, floor)
-    return layout, report
+    return layout, report, {built[i].asset.name: np.asarray(built[i].mesh.vertices, float) for i in order}

@@ -5,7 +5,9 @@ naming both writers share. ``twin.export`` builds an ``AssetLayout``; ``twin.urd
 Frames: each body / link frame sits at its joint's origin (the pivot) with the world orientation; the
 base's frame is the asset world origin. Naming: body / link name == part name; visual geoms
 ``{part}_visual`` (``{part}_visual_{k}`` when a part has several materials); collision geoms
-``{part}_collision_{k}``.
+``{part}_collision_{k}``; a part's grasp site / fixed link ``{part}_handle``. Joints: q = 0 closed, opening
+positive; keyframes ``closed`` (all 0), ``open`` (every joint at its largest observed value) and the observed
+states (``start``, ``end``).
 """
 from __future__ import annotations
 
@@ -31,6 +33,25 @@ class VisualPiece:
 
 
 @dataclass(frozen=True)
+class HandleSite:
+    """Where a robot grasps a part, as written: MJCF site ``<part>_handle``, URDF fixed link ``<part>_handle``."""
+
+    pos: np.ndarray
+    """[3] grasp point in the part's body frame."""
+    frame: np.ndarray
+    """[3, 3] grasp frame, columns in the body frame: x = the direction the fingers close along (across the
+    bar), y = along the handle, z = the approach direction (into the part's outer face)."""
+    width: float
+    """Grasp width along x (m)."""
+    length: float
+    """Handle extent along y (m)."""
+    standoff: float
+    """How far the handle stands off the face (m; 0: no protrusion)."""
+    source: str
+    """'protrusion', 'far_edge' or 'model' (see twin.model.Handle)."""
+
+
+@dataclass(frozen=True)
 class PartAsset:
     """One body / link as written."""
 
@@ -48,6 +69,8 @@ class PartAsset:
     """[3] centre of mass in the body frame."""
     inertia: np.ndarray
     """[3, 3] inertia about the centre of mass (body axes)."""
+    handle: HandleSite | None = None
+    """Grasp site of a movable part (None: none known)."""
 
 
 @dataclass(frozen=True)
@@ -70,6 +93,8 @@ class JointAsset:
     state_values: dict
     limit_timeconst: float = 0.02
     """MuJoCo solreflimit time constant (s)."""
+    open_value: float = 0.0
+    """The largest observed value (q = 0 is closed): the ``open`` keyframe."""
 
 
 @dataclass(frozen=True)
@@ -103,3 +128,8 @@ def geom_names(pa: PartAsset) -> list[str]:
     """Visual geom names then collision geom names of one part (shared by both writers)."""
     vis = [f"{pa.name}_visual"] if len(pa.visuals) == 1 else [f"{pa.name}_visual_{k}" for k in range(len(pa.visuals))]
     return vis + [f"{pa.name}_collision_{k}" for k in range(len(pa.collisions))]
+
+
+def handle_name(part: str) -> str:
+    """The grasp site (MJCF) / fixed link (URDF) of ``part``."""
+    return f"{part}_handle"

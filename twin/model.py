@@ -24,6 +24,26 @@ JointType = Literal["revolute", "prismatic"]
 
 
 @dataclass(frozen=True)
+class Handle:
+    """Where a robot grasps a part: world frame at q = 0 (see gear.io.result.HandleResult)."""
+
+    position: np.ndarray
+    """[3] grasp point."""
+    approach: np.ndarray
+    """[3] unit direction a gripper moves along to reach it (into the part's outer face)."""
+    axis: np.ndarray
+    """[3] unit direction along which the fingers close; perpendicular to ``approach``."""
+    width: float
+    """Grasp width across ``axis`` (scene units)."""
+    length: float
+    """Extent perpendicular to ``axis`` and ``approach`` (scene units)."""
+    standoff: float = 0.0
+    """How far the handle stands off the outer face (0: no protrusion)."""
+    source: str = "protrusion"
+    """'protrusion', 'far_edge' or 'model' (known from the model, e.g. a procedural object)."""
+
+
+@dataclass(frozen=True)
 class Part:
     """One rigid part (a URDF link / MJCF body)."""
 
@@ -34,6 +54,8 @@ class Part:
     ``TextureVisuals`` (uv + image) or per-vertex / per-face colours."""
     density: float | None = None
     """kg / scene-unit^3 used for inertia; None = the exporter's default."""
+    handle: Handle | None = None
+    """Grasp of a movable part (None: none known)."""
 
 
 @dataclass(frozen=True)

@@ -29,11 +29,12 @@ class PartRecord:
     textured: bool
     """Whether a visual file carries a texture PNG."""
     collision: str
-    """Collision method used: 'coacd', 'components', 'convex_hull' or 'none' (after any fallback)."""
+    """Collision method used: 'slabs' (boxes + hulls + CoACD on the rest), 'coacd', 'components',
+    'convex_hull' or 'none' (after any fallback)."""
     hulls: int
-    """Collision hulls written."""
+    """Collision hulls written (slab boxes and handle hulls included)."""
     mass: float
-    """Mass (after any ``total_mass`` scaling)."""
+    """Mass in kg (after any ``part_mass`` / ``total_mass``)."""
     volume: float
     """Volume the mass was derived from."""
     mass_source: str
@@ -44,6 +45,15 @@ class PartRecord:
     """Wall time writing the part (visual, hulls, inertia), rounded to ms."""
     collision_seconds: float
     """Wall time making its collision hulls, rounded to ms."""
+    boxes: int = 0
+    """How many of the hulls are slab boxes (thin panels)."""
+    handle_hulls: int = 0
+    """How many of the hulls hold the handle (after the boxes)."""
+    density: float = 0.0
+    """Density the volume was multiplied by (kg/m³), before any ``part_mass`` / ``total_mass``."""
+    mass_rule: str = ""
+    """Where the density or mass came from: 'default', 'model' (``Part.density``), 'part_density',
+    'part_mass'; '+total_mass' when scaled to the total."""
 
 
 @dataclass(frozen=True)
@@ -69,7 +79,46 @@ class JointRecord:
     armature: float
     """Armature as written (MJCF only)."""
     state_values: dict[str, float]
-    """Observed joint value per state."""
+    """Observed joint value per state (0 at the closed state, opening positive)."""
+    effort: float = 0.0
+    """Effort limit as written (N·m or N)."""
+    velocity: float = 0.0
+    """Velocity limit as written (rad/s or m/s)."""
+    moving_mass: float = 0.0
+    """m of the dynamics rule: the mass the joint moves (kg)."""
+    moving_inertia: float = 0.0
+    """I of the dynamics rule: moment of inertia about the hinge axis (kg·m²), or the mass for a slide."""
+    gravity_load: float = 0.0
+    """G of the dynamics rule: largest gravity torque / force along the joint (N·m or N)."""
+    headroom: float = 0.0
+    """Upper limit minus the largest observed value (rad / m): the room added beyond the observation."""
+    headroom_source: str = ""
+    """What set the upper limit: the MuJoCo sweep's first contact, the carcass, a cap, or the model's own
+    range ('model')."""
+
+
+@dataclass(frozen=True)
+class HandleRecord:
+    """One part's grasp site as exported (asset world frame at q = 0)."""
+
+    part: str
+    """The part (body / link) it belongs to."""
+    site: str
+    """MJCF site name and URDF fixed-link name (``<part>_handle``)."""
+    position: tuple[float, float, float]
+    """Grasp point."""
+    approach: tuple[float, float, float]
+    """Unit approach direction (into the outer face)."""
+    axis: tuple[float, float, float]
+    """Unit direction the fingers close along."""
+    width: float
+    """Grasp width (m)."""
+    length: float
+    """Handle length (m)."""
+    standoff: float
+    """Standoff from the face (m)."""
+    source: str
+    """'protrusion', 'far_edge' or 'model'."""
 
 
 @dataclass(frozen=True)
@@ -90,6 +139,8 @@ class ExportReport:
     """[4, 4] asset world frame from the capture frame (identity unless recentred)."""
     geom_part: dict[str, str] = field(default_factory=dict)
     """Every geom name (visual and collision) -> its part name."""
+    handles: dict[str, HandleRecord] = field(default_factory=dict)
+    """Handle site name -> record, one per movable part with a known grasp."""
 
     def states(self) -> dict[str, dict[str, float]]:
         """State name -> {joint name: observed value}."""
@@ -112,8 +163,11 @@ class ExportReport:
         joints = {n: JointRecord(**{**j, "axis": tuple(j["axis"]), "origin": tuple(j["origin"]),
                                     "limits": tuple(j["limits"]), "state_values": dict(j["state_values"])})
                   for n, j in d.get("joints", {}).items()}
+        handles = {n: HandleRecord(**{**h, **{k: tuple(h[k]) for k in ("position", "approach", "axis")}})
+                   for n, h in d.get("handles", {}).items()}
         return cls(dict(d.get("meta") or {}), tuple(d.get("degraded", ())), tuple(d.get("notes", ())), parts, joints,
-                   np.asarray(d.get("world_from_capture", np.eye(4)), np.float64), dict(d.get("geom_part", {})))
+                   np.asarray(d.get("world_from_capture", np.eye(4)), np.float64), dict(d.get("geom_part", {})),
+                   handles=handles)
 
     def save(self, path: str) -> str:
         """Write ``path`` (json, indented); returns it."""

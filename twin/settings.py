@@ -1,6 +1,7 @@
 """``ExportSettings``: how an ArticulatedObject becomes URDF + MJCF (preset table ``[export]``, sub-tables
-``[export.coacd]`` and ``[export.dynamics]``). Light on purpose (no trimesh, no writers): the collision
-code, the README writer and the application read settings without importing the exporter.
+``[export.coacd]``, ``[export.dynamics]`` and ``[export.limits]``). Light on purpose (no trimesh, no
+writers): the collision code, the README writer and the application read settings without importing the
+exporter.
 """
 from __future__ import annotations
 
@@ -14,10 +15,15 @@ COLLISION_METHODS = ("coacd", "components", "convex_hull", "none")
 class CoacdSettings:
     """CoACD decomposition of one part (``collision = "coacd"``; table ``[export.coacd]``)."""
 
-    threshold: float = 0.08
+    threshold: float = 0.05
     """Concavity threshold (smaller = more, tighter hulls; slower)."""
+    preprocess_mode: Literal["off", "auto", "on"] = "auto"
+    """CoACD's manifold pre-processing: 'auto' re-meshes a non-manifold input on a voxel grid (which
+    inflates thin panels by about a voxel) and leaves a manifold one as it is; 'on' always, 'off' never
+    (CoACD can stall on non-manifold input then). With slab boxes on, CoACD only sees closed leftover
+    pieces, which 'auto' leaves alone."""
     preprocess_resolution: int = 30
-    """Manifold pre-processing voxel resolution."""
+    """Manifold pre-processing voxel resolution (``preprocess_mode`` 'auto' / 'on')."""
     resolution: int = 500
     """Surface sampling resolution for the concavity metric."""
     mcts_iterations: int = 20
@@ -29,6 +35,9 @@ class CoacdSettings:
     time_limit_s: float = 60.0
     """Wall-clock limit per part; beyond it the CoACD process is killed and the convex hull is used
     (recorded in the export report's ``degraded``)."""
+    piece_time_limit_s: float = 5.0
+    """Wall-clock limit per leftover piece (what the slab boxes do not explain); beyond it the piece is
+    bisected into hulls instead (noted). CoACD can stall on small open pieces."""
     max_faces: int = 4000
     """Part meshes with more faces are decimated to this many before CoACD (speed; the hulls are
     coarse anyway)."""
@@ -40,23 +49,107 @@ class CoacdSettings:
 
 
 @dataclass(frozen=True)
-class DynamicsSettings:
-    """Joint dynamics, scaled by each joint's child mass and size so every object size behaves alike
-    (table ``[export.dynamics]``)."""
+class SlabSettings:
+    """Boxes fitted to a part's thin planar panels before CoACD sees the rest (``twin.slabs``; table
+    ``[export.slabs]``). Lengths are fractions of the part's bounding diagonal."""
 
-    damping: float = 0.5
-    """Joint damping per child mass × size² (revolute, N·m·s/rad) or per mass (prismatic, N·s/m), 1/s."""
-    frictionloss: float = 0.02
-    """Dry joint friction per child mass × g × size (revolute) or per mass × g (prismatic)."""
+    enabled: bool = True
+    """Fit slab boxes (``collision = "coacd"`` only); off: CoACD decomposes the whole part."""
+    plane_tol: float = 0.004
+    """Faces within this distance of a plane belong to it, and a face within it of a box is explained by
+    the box (the TSDF surface's ripple is about a voxel)."""
+    angle_deg: float = 20.0
+    """A face belongs to a plane when its normal is within this angle of the plane's normal."""
+    min_thickness: float = 0.002
+    """Thinnest two-sided slab (a drawer's swept wall is a sheet a voxel thick); also the thinnest one-sided
+    slab (a panel seen from one side only gets the part's median panel thickness, at least this)."""
+    max_thickness: float = 0.08
+    """Thickest slab: farther apart, two parallel faces are the sides of a box, not of a panel."""
+    min_area: float = 0.002
+    """Smallest planar patch (fraction of the diagonal squared)."""
+    coverage: float = 0.8
+    """A planar patch makes a slab face only if its faces cover at least this share of its rectangle (a
+    frame of narrow edges around an opening does not become a solid plate)."""
+    one_sided_area: float = 0.2
+    """A patch with no opposite face becomes a one-sided slab only if its area is at least this share of
+    the part's largest patch (a panel seen from one side; smaller ones are bumps, left to hulls)."""
+    min_piece: float = 0.0005
+    """Leftover surface pieces (what no box explains) smaller than this fraction of the diagonal squared
+    get no collision geometry (ripples and unseen stubs along the panels' edges)."""
+
+
+@dataclass(frozen=True)
+class MassSettings:
+    """Part masses (table ``[export.mass]``; see ``twin.mass``): each part's closed solid (its visual mesh
+    when watertight, else the union of its collision pieces) × its density; inertia from the same solid.
+    Scene units are metres, so densities are kg/m³."""
+
+    density: float = 600.0
+    """Default density (kg/m³) of parts with no override and no ``Part.density``: wood-like furniture
+    (particle board and plywood are 550–750, pine about 500)."""
+    part_density: str = ""
+    """Per-part densities, ``part:kg_per_m3`` separated by commas (``door_left:450,base:700``); a part by
+    its asset name or the reconstruction's (``dynamic_1``)."""
+    part_mass: str = ""
+    """Per-part masses in kg, same form (``door_left:6.5``): the part weighs this whatever its volume (its
+    inertia scales with it)."""
+    total_mass: float | None = None
+    """The object's total mass (kg): the parts not in ``part_mass`` are scaled together to what is left."""
+
+
+@dataclass(frozen=True)
+class DynamicsSettings:
+    """Joint dynamics by one rule, in SI units (metres, kg, s; table ``[export.dynamics]``). For each joint,
+    from the parts it moves: m their mass (kg), I their moment of inertia about a hinge's axis (kg·m²; for a
+    slide I = m), r the distance of their centre of mass from the hinge axis (m), G the largest gravity load
+    on the joint over a turn (m g r × the axis's tilt from vertical for a hinge, m g × the slide's tilt from
+    horizontal for a slide; 0 for a door on a vertical axis or a horizontal drawer). The asset README states
+    the rule with the numbers the model carries."""
+
+    damping_time_s: float = 0.5
+    """damping = I / damping_time_s (N·m·s/rad, N·s/m): a part set moving slows down by a factor e in this
+    time."""
+    friction: float = 0.02
+    """frictionloss = friction × m g r (hinge, N·m) or friction × m g (slide, N), at least ``hold`` × G."""
+    hold: float = 1.25
+    """Joints that gravity pulls (a lid, a flap, an oven door) get a dry friction of at least this × G, so
+    the part stays where it is put (a friction hinge)."""
     armature: float = 0.01
-    """Rotor inertia per child mass × size² (revolute) or per mass (prismatic)."""
-    effort: float = 20.0
-    """URDF effort limit per child mass × g × size (revolute) or per mass × g (prismatic)."""
+    """armature = armature × I (MuJoCo only; PyBullet has none, so keep it small)."""
+    effort: float = 3.0
+    """Effort limit (URDF effort, MJCF actuatorfrcrange) = effort × (m g r + frictionloss) for a hinge,
+    effort × (m g + frictionloss) for a slide: a motor can lift the part and overcome the friction."""
     velocity: float = 3.0
-    """URDF velocity limit: rad/s (revolute) or object diagonals / s (prismatic)."""
+    """Velocity limit: rad/s (hinge) or object diagonals / s (slide, so m/s = velocity × diagonal)."""
     limit_timeconst: float = 0.02
-    """MuJoCo joint-limit softness (solreflimit time constant, s) for a part of size 1; scaled by
+    """MuJoCo joint-limit softness (solreflimit time constant, s) for a part of size 1 m; scaled by
     sqrt(size) so the relative limit overshoot under gravity is the same at every size."""
+
+
+@dataclass(frozen=True)
+class LimitSettings:
+    """Joint ranges (table ``[export.limits]``): q = 0 is the closed state; a range that is only the
+    observed span ``[0, open]`` gets headroom above ``open`` where free space allows."""
+
+    headroom: bool = True
+    """Extend the upper limit of joints whose range is exactly the observed span (reconstructions; a
+    model that states its own range, such as a procedural object, keeps it)."""
+    sweep_step_deg: float = 1.0
+    """Step of the MuJoCo sweep that opens a hinge beyond its observed value until its collision geometry
+    first touches the base or a neighbour (the others closed)."""
+    max_angle_deg: float = 180.0
+    """Largest hinge range (degrees from closed) the sweep may reach."""
+    margin_deg: float = 3.0
+    """The hinge limit is set this far short of the first contact."""
+    contact_tol: float = 0.002
+    """A contact counts when it is deeper than the deepest one over the observed span by this fraction of
+    the object's diagonal."""
+    hinge_zone: float = 0.03
+    """Contacts within this fraction of the diagonal from the hinge axis do not stop the sweep (the hulls of
+    the hinge edge overlap the carcass's there at every angle)."""
+    drawer_keep: float = 0.15
+    """A drawer opens until only this fraction of its depth along the slide is left inside the base's box
+    (it would leave the carcass beyond); a slider until its leading edge reaches the base's side."""
 
 
 @dataclass(frozen=True)
@@ -68,18 +161,19 @@ class ExportSettings:
     built from convex primitives), one convex hull, or none."""
     coacd: CoacdSettings = field(default_factory=CoacdSettings)
     """CoACD parameters (used when ``collision`` is 'coacd')."""
-    max_convex_hull: int = 16
-    """Hull cap per part, whatever the collision method (CoACD merges down to it; the smallest hulls
-    of the other methods are merged into one; -1 = no cap)."""
+    slabs: SlabSettings = field(default_factory=SlabSettings)
+    """Boxes for thin planar panels, fitted before CoACD (used when ``collision`` is 'coacd')."""
+    max_convex_hull: int = 32
+    """Hull cap per part, whatever the collision method, slab boxes and handle hulls included (CoACD merges
+    down to it; the smallest leftover pieces get none; the smallest hulls of 'components' are merged into
+    one; -1 = no cap)."""
     max_ch_vertex: int = 64
     """Vertex cap per hull, whatever the collision method (MuJoCo / PyBullet collide faster with small
     hulls)."""
     seed: int = 0
     """Seed for CoACD and anything else random."""
-    density: float = 300.0
-    """Default density (kg / scene-unit^3) for parts whose ``Part.density`` is None."""
-    total_mass: float | None = None
-    """If set, the object's total mass; parts get shares proportional to their volume × density."""
+    mass: MassSettings = field(default_factory=MassSettings)
+    """Part densities and masses: a default density, per-part overrides, a total mass."""
     max_visual_faces: int = 40000
     """Face budget per part's visual mesh; larger meshes are decimated."""
     max_materials: int = 8
@@ -89,8 +183,12 @@ class ExportSettings:
     """Texture-atlas cell size (pixels per face side) when baking vertex colours."""
     dynamics: DynamicsSettings = field(default_factory=DynamicsSettings)
     """Joint damping, friction, armature, effort / velocity limits and limit softness."""
-    limit_margin: float = 0.0
-    """Fraction of the observed range added on each side of joint limits (from_result only)."""
+    limits: LimitSettings = field(default_factory=LimitSettings)
+    """Joint ranges: headroom beyond the observed span (a MuJoCo sweep for hinges, the carcass for drawers)."""
+    names: str = ""
+    """Renames, ``old:new`` separated by commas (``dynamic_1:door_left,drawer_1:top_drawer``); ``old`` is a
+    part's name by role (``door_left``) or the reconstruction's (``dynamic_1``). Joints follow
+    (``<link>_joint``)."""
     recenter: bool = False
     """Put the base on the floor (z = 0) centred at the origin instead of keeping the capture frame."""
     self_collision: bool = False
@@ -104,15 +202,27 @@ def validate_settings(s: ExportSettings) -> None:
     p = []
     if s.collision not in COLLISION_METHODS:
         p.append(f"collision={s.collision!r}: use coacd | components | convex_hull | none")
-    c, d = s.coacd, s.dynamics
-    positive = {"density": s.density, "coacd.time_limit_s": c.time_limit_s, "coacd.threshold": c.threshold,
-                "dynamics.limit_timeconst": d.limit_timeconst, "dynamics.velocity": d.velocity}
+    c, d, lim = s.coacd, s.dynamics, s.limits
+    positive = {"mass.density": s.mass.density, "coacd.time_limit_s": c.time_limit_s, "coacd.threshold": c.threshold,
+                "coacd.piece_time_limit_s": c.piece_time_limit_s, "slabs.plane_tol": s.slabs.plane_tol,
+                "slabs.max_thickness": s.slabs.max_thickness,
+                "dynamics.limit_timeconst": d.limit_timeconst, "dynamics.velocity": d.velocity,
+                "dynamics.damping_time_s": d.damping_time_s, "dynamics.effort": d.effort,
+                "limits.sweep_step_deg": lim.sweep_step_deg, "limits.max_angle_deg": lim.max_angle_deg}
     p += [f"{k}={v!r} must be > 0" for k, v in positive.items() if not v > 0]
-    non_negative = {"dynamics.damping": d.damping, "dynamics.frictionloss": d.frictionloss,
-                    "dynamics.armature": d.armature, "dynamics.effort": d.effort, "limit_margin": s.limit_margin}
+    non_negative = {"dynamics.friction": d.friction, "dynamics.hold": d.hold, "dynamics.armature": d.armature,
+                    "limits.margin_deg": lim.margin_deg, "limits.contact_tol": lim.contact_tol,
+                    "limits.hinge_zone": lim.hinge_zone,
+                    "limits.drawer_keep": lim.drawer_keep}
     p += [f"{k}={v!r} must be >= 0" for k, v in non_negative.items() if not v >= 0]
-    if s.total_mass is not None and not s.total_mass > 0:
-        p.append(f"total_mass={s.total_mass!r} must be > 0 (or None)")
+    if not lim.drawer_keep < 1:
+        p.append(f"limits.drawer_keep={lim.drawer_keep!r} must be < 1 (a fraction of the drawer's depth)")
+    if s.mass.total_mass is not None and not s.mass.total_mass > 0:
+        p.append(f"mass.total_mass={s.mass.total_mass!r} must be > 0 (or None)")
+    if not 0 <= s.slabs.min_thickness < s.slabs.max_thickness:
+        p.append(f"slabs.min_thickness={s.slabs.min_thickness!r} must be >= 0 and below slabs.max_thickness")
+    if not 0 < s.slabs.coverage <= 1:
+        p.append(f"slabs.coverage={s.slabs.coverage!r} must be in (0, 1]")
     if c.workers < 1 or c.threads < 1:
         p.append("coacd.workers and coacd.threads must be >= 1")
     if s.max_visual_faces < 4 or c.max_faces < 4:

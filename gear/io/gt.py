@@ -8,6 +8,10 @@ On disk (ArtGS layout):
     gt/{state}/{state}_dynamic_rotate.ply       the movable part when there is exactly one (ArtGS)
     gt/{state}/{state}_dynamic_{i}_rotate.ply   movable part i+1 (i = 0..K-1) when there are several
     gt/{state}/{state}_rotate.ply               the whole object
+    gt/handles.json (optional) {"handles": [{"part": name, "gt_part": 1..K | null, "kind": "bar" | "knob" |
+                    "recessed" | "none", "states": {state: {"position", "approach", "axis", "width",
+                    "length", "standoff"}}}]}: the generator's true handles, posed in each state
+                    (gt_part null: the part does not move and belongs to the static mesh)
 The motion of a movable part from 'start' to 'end' is a rotation by (r - l) about the line (o, d),
 or a translation by (r - l) * d — the same convention as ``twin.model.Joint`` state values.
 """
@@ -76,6 +80,57 @@ class GTJoint:
 
 
 @dataclass(frozen=True)
+class GTGrasp:
+    """A true handle's grasp frame in one state (world frame; see twin.model.Handle)."""
+
+    position: tuple[float, float, float]
+    """The handle's centre: a bar's middle, a knob's head, the groove or face point of a plain front."""
+    approach: tuple[float, float, float]
+    """Unit direction into the part's outer face."""
+    axis: tuple[float, float, float]
+    """Unit in-face direction across the handle (along which fingers close)."""
+    width: float
+    """Thickness across ``axis`` (scene units)."""
+    length: float
+    """Long extent, perpendicular to ``axis`` and ``approach`` (scene units)."""
+    standoff: float
+    """Height of the handle's outer side above the face (scene units)."""
+
+    def segment(self) -> tuple[np.ndarray, np.ndarray]:
+        """The handle's centre line: its two ends [3] each, ``length`` apart through ``position``."""
+        along = np.cross(np.asarray(self.approach, np.float64), np.asarray(self.axis, np.float64))
+        half = 0.5 * self.length * along / max(float(np.linalg.norm(along)), 1e-12)
+        c = np.asarray(self.position, np.float64)
+        return c - half, c + half
+
+
+@dataclass(frozen=True)
+class GTHandle:
+    """One true handle of a movable part (``gt/handles.json``)."""
+
+    part: str
+    """Name of the part in the generator's object."""
+    gt_part: int | None
+    """Movable part index 1..K of the GT meshes and trans.json; None for a part that does not move."""
+    kind: str
+    """'bar', 'knob', 'recessed' (a groove) or 'none' (a plain front: the point a pull would use)."""
+    states: dict[str, GTGrasp]
+    """State name -> grasp frame posed in that state."""
+
+    def to_file(self) -> dict:
+        return {"part": self.part, "gt_part": self.gt_part, "kind": self.kind,
+                "states": {k: {f: (list(map(float, v)) if isinstance(v, tuple) else float(v))
+                               for f, v in vars(g).items()} for k, g in self.states.items()}}
+
+    @staticmethod
+    def from_file(d: dict) -> "GTHandle":
+        states = {k: GTGrasp(**{f: (tuple(map(float, v)) if isinstance(v, list) else float(v)) for f, v in g.items()})
+                  for k, g in d["states"].items()}
+        gt_part = d.get("gt_part")
+        return GTHandle(str(d["part"]), None if gt_part is None else int(gt_part), str(d["kind"]), states)
+
+
+@dataclass(frozen=True)
 class GroundTruth:
     """Joints and mesh paths of ``<obj>/gt``."""
 
@@ -87,6 +142,8 @@ class GroundTruth:
     """State -> {'static', 'dynamic_1'..'dynamic_K', 'whole'} -> absolute mesh path (existing files only)."""
     missing: tuple[str, ...] = ()
     """Expected GT mesh files that are absent (relative to ``root``); metrics report them as failures."""
+    handles: tuple[GTHandle, ...] = ()
+    """True handles (``handles.json``); empty when the capture has none recorded."""
 
     @property
     def num_movable(self) -> int:
@@ -108,8 +165,9 @@ def gt_mesh_relpaths(state: str, num_movable: int) -> dict[str, str]:
 
 
 def save_gt(out_dir: str, trans_info: Sequence[GTJoint | dict], meshes: dict[str, Sequence], *,
-            overwrite: bool = False) -> str:
-    """Write ``out_dir/gt`` (trans.json + meshes); returns the gt folder.
+            overwrite: bool = False, handles: Sequence[GTHandle] = ()) -> str:
+    """Write ``out_dir/gt`` (trans.json + meshes, and handles.json when ``handles`` are given); returns
+    the gt folder.
 
     ``trans_info``: one GTJoint (or an already-formatted trans.json entry) per movable part, in part order.
     ``meshes``: state name -> [static, dynamic_1, ..., dynamic_K] trimesh meshes in that state (world
@@ -137,7 +195,29 @@ def save_gt(out_dir: str, trans_info: Sequence[GTJoint | dict], meshes: dict[str
         trimesh.util.concatenate(parts).export(os.path.join(gt_dir, rel["whole"]))
     with open(os.path.join(gt_dir, "trans.json"), "w") as f:
         json.dump({"trans_info": [j.to_file() for j in joints]}, f, indent=2)
+    if handles:
+        save_gt_handles(gt_dir, handles)
     return gt_dir
+
+
+def save_gt_handles(gt_dir: str, handles: Sequence[GTHandle]) -> str:
+    """Write ``gt_dir/handles.json``; returns its path."""
+    path = os.path.join(gt_dir, "handles.json")
+    with open(path, "w") as f:
+        json.dump({"handles": [h.to_file() for h in handles]}, f, indent=2)
+    return path
+
+
+def load_gt_handles(gt_dir: str) -> tuple[GTHandle, ...]:
+    """The true handles of ``gt_dir/handles.json`` (empty when the file is absent; ValueError when corrupt)."""
+    path = os.path.join(gt_dir, "handles.json")
+    if not os.path.isfile(path):
+        return ()
+    try:
+        with open(path) as f:
+            return tuple(GTHandle.from_file(h) for h in json.load(f)["handles"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"{path}: corrupt ground-truth handles ({e!r})") from e
 
 
 def load_gt(obj_dir: str) -> GroundTruth:
@@ -176,4 +256,4 @@ def load_gt(obj_dir: str) -> GroundTruth:
         raise ValueError(f"invalid ground truth {gt_dir!r}:\n  - " + "\n  - ".join(problems))
     if missing:
         log.warning("ground truth %s lacks meshes: %s", gt_dir, ", ".join(missing))
-    return GroundTruth(gt_dir, tuple(joints), meshes, tuple(missing))
+    return GroundTruth(gt_dir, tuple(joints), meshes, tuple(missing), load_gt_handles(gt_dir))

@@ -18,9 +18,11 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-RESULT_VERSION = 1
-"""Version of the result.json layout this code writes and reads (``ArticulationResult.version``); bump it
-when a field changes meaning or is removed."""
+RESULT_VERSION = 2
+"""Version of the result.json layout this code writes (``ArticulationResult.version``); bump it when a
+field changes meaning or is removed. Version 2 added ``handles`` and ``JointResult.closed_state``."""
+READS_VERSIONS = (1, 2)
+"""Layouts this code reads: a version 1 result has no handles and no closed state (both left empty)."""
 
 
 @dataclass(frozen=True)
@@ -39,6 +41,34 @@ class JointResult:
     """Joint value per dataset state ('start', 'end'): radians or scene units."""
     transform: tuple[tuple[float, ...], ...]
     """4x4 world rigid motion of the part from the canonical state to the other state."""
+    closed_state: str | None = None
+    """Dataset state in which the part is closed (nearest the static body, or inside it): the exported
+    joint has q = 0 there and opens towards positive q. None when not decided (version 1 results)."""
+
+
+@dataclass(frozen=True)
+class HandleResult:
+    """Where a robot grasps one movable part, found from its mesh in the closed state (gear.mesh.handles)
+    and given in the canonical state's world frame, like the part meshes."""
+
+    part: int
+    """Index of the movable part (1..K)."""
+    position: tuple[float, float, float]
+    """Grasp point: the handle's centre (a protrusion), or the face point farthest from the hinge."""
+    approach: tuple[float, float, float]
+    """Unit direction a gripper moves along to reach the grasp point: into the part's outer face."""
+    axis: tuple[float, float, float]
+    """Unit direction along which the fingers close (across a bar handle); perpendicular to ``approach``."""
+    width: float
+    """Grasp width across ``axis`` (scene units): the bar's thickness, or a pinch width on a plain edge."""
+    length: float
+    """Extent of the handle perpendicular to ``axis`` and ``approach`` (scene units)."""
+    standoff: float
+    """How far the handle stands off the outer face: the height of its outer side (scene units; 0 for no
+    protrusion)."""
+    source: str
+    """'protrusion' (a handle found on the outer face) or 'far_edge' (none: the face region farthest
+    from the hinge, or the drawer front's centre)."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +111,8 @@ class ArticulationResult:
     """Model selection record (held-out render loss per checkpoint, chosen iterate)."""
     source: str = ""
     """The capture folder this came from."""
+    handles: tuple[HandleResult, ...] = ()
+    """One grasp per movable part (version 2; empty when none was found or for version 1 results)."""
     version: int = RESULT_VERSION
     """Layout version of result.json (``RESULT_VERSION`` when written by this code)."""
 
@@ -103,13 +135,20 @@ class ArticulationResult:
                 origin=tuple(map(float, j["origin"])),
                 state_values={k: float(v) for k, v in j["state_values"].items()},
                 transform=tuple(tuple(map(float, r)) for r in j["transform"]),
+                closed_state=j.get("closed_state"),
             )
             for j in d["joints"]
         )
+        handles = tuple(HandleResult(part=int(h["part"]), position=tuple(map(float, h["position"])),
+                                     approach=tuple(map(float, h["approach"])), axis=tuple(map(float, h["axis"])),
+                                     width=float(h["width"]), length=float(h["length"]),
+                                     standoff=float(h["standoff"]), source=str(h["source"]))
+                        for h in d.get("handles", ()))
         rest = {k: d[k] for k in ("num_parts_given", "evidence", "region_source", "timings", "settings",
                                    "selection", "source", "version") if k in d}
         rest["degraded"] = tuple(d.get("degraded", ()))
-        return ArticulationResult(canonical_state=d["canonical_state"], parts=parts, joints=joints, **rest)
+        return ArticulationResult(canonical_state=d["canonical_state"], parts=parts, joints=joints, handles=handles,
+                                  **rest)
 
 
 def save_result(result: ArticulationResult, out_dir: str, meshes: dict[tuple[int, str], "object"] | None = None) -> str:
@@ -144,7 +183,7 @@ def check_version(d: dict, where: str = "result.json") -> int:
     """The layout version of a parsed result.json, or ValueError saying what was found, what this code
     reads and what to do (a missing, newer or unknown version is never read as the current one)."""
     found = d.get("version") if isinstance(d, dict) else None
-    reads = f"this gear-twin reads result version {RESULT_VERSION}"
+    reads = f"this gear-twin reads result versions {', '.join(map(str, READS_VERSIONS))}"
     if found is None:
         raise ValueError(f"{where}: no result version ('version' field missing); {reads}. Re-run "
                          "`gear-twin reconstruct` to write a result this code can read.")
@@ -154,7 +193,7 @@ def check_version(d: dict, where: str = "result.json") -> int:
     if found > RESULT_VERSION:
         raise ValueError(f"{where}: result version {found} is newer than this code; {reads}. Upgrade gear-twin "
                          "(pip install -e . in a newer checkout) or re-run `gear-twin reconstruct` with this one.")
-    if found != RESULT_VERSION:
+    if found not in READS_VERSIONS:
         raise ValueError(f"{where}: result version {found} is older than this code and has no reader; {reads}. "
                          "Re-run `gear-twin reconstruct` to write a current result.")
     return found

@@ -10,12 +10,13 @@ object's bounding diagonal. The largest connected component is kept; vertices ca
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
 import trimesh
 
+from gear.mesh.handles import HandleSettings
 from gear.render import Surfels, render
 
 log = logging.getLogger(__name__)
@@ -55,6 +56,8 @@ class MeshSettings:
     fraction of the median over the part's outer half (the very end of the seen surface is ragged)."""
     complete_min_voxels: float = 3.0
     """Sweeps shorter than this many TSDF voxels are not added."""
+    handles: HandleSettings = field(default_factory=HandleSettings)
+    """Closed state and handle of each movable part from its mesh (gear.mesh.handles; [mesh.handles])."""
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""`gear-twin eval RESULT_DIR OBJ_DIR`: articulation + chamfer metrics against the capture's gt/.
+"""`gear-twin eval RESULT_DIR OBJ_DIR`: articulation, chamfer and handle metrics against the capture's gt/.
 
 Prints a table and writes RESULT_DIR/metrics.json (see ``gear.metrics.evaluate``)."""
 from __future__ import annotations
@@ -41,7 +41,22 @@ def render_tables(m: dict) -> list:
     for c in m["cd_parts"]:
         parts.add_row(str(c["gt_part"]), str(c["pred_part"] or "—"), c["pairing"],
                       _fmt(c["start"]), _fmt(c["end"]), _fmt(c["mean"]))
-    return [summary, joints, parts]
+    tables = [summary, joints, parts]
+    if m.get("handles"):
+        tables.append(handle_table(m))
+    return tables
+
+
+def handle_table(m: dict):
+    """rich Table of the handle errors (scene units; metres for the benchmark objects)."""
+    t = Table(title=f"handles: mean error {_fmt(m['handle_error'])}, max {_fmt(m['handle_error_max'])} (to the true "
+                    "handle's centre line)")
+    for col in ("GT part", "pred part", "true kind", "found as", "error", "to centre"):
+        t.add_column(col, justify="right" if col in ("error", "to centre") else "left")
+    for h in m["handles"]:
+        t.add_row(str(h["gt_part"]), str(h["pred_part"] or "—"), h["kind"] or "—", h["source"] or "—",
+                  _fmt(h["error"], 4), _fmt(h["centre_error"], 4))
+    return t
 
 
 @app.command("eval")

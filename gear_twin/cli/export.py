@@ -49,7 +49,7 @@ def export_cmd(
         except (ValueError, FileNotFoundError) as e:
             raise InputError(str(e)) from e
         try:
-            obj = load_articulated(result_dir, settings.limit_margin, name)
+            obj = load_articulated(result_dir, name)
         except ValueError as e:
             raise InputError(str(e)) from e
         out_dir = os.path.dirname(os.path.abspath(out))

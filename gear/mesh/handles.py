@@ -1,0 +1,396 @@
+"""Closed state and grasp handle of each movable part, from the part meshes (no ground truth).
+
+Closed state: of the two observed states, the one in which the part is nearest the static body — the
+larger share of its mesh vertices inside the static mesh's bounding box or within a small distance of the
+static surface (a drawer pushed in, a door shut); a near tie goes to the smaller median distance.
+
+Handle, on the part's mesh in its closed state:
+1. the outward direction n: a drawer's opening direction; for a hinged part the mean velocity of its
+   vertices when it starts to open (a door's far edge moves out of the carcass), turned round when the
+   static body lies in front of it and not behind (a lid flipped by 180° has no sign of its own), and
+   refined to the normal of the largest flat patch facing that way (a seeded RANSAC: neither a smeared
+   edge nor a mislabelled patch of another part tilts it);
+2. the outer face: the highest (along n) flat level that holds a large share of the faces facing that
+   way, as far as its largest connected piece reaches; the part's other free sides (no static body in
+   front, e.g. a chest lid's front skirt) are searched next, larger first, when they are real faces;
+3. protrusions: vertices in front of the face that stand off it by more than ``high_frac`` and less
+   than ``max_frac`` of the part size, linked when closer than ``link_frac`` (a bar whose middle the
+   fusion flattened stays one piece); the cluster with the largest area is the handle. Its top (above
+   ``top_frac`` of its height) gives the in-face centre, ``axis`` (the bar's thin in-face direction),
+   ``width`` (the thickness there) and ``length`` (the long extent); ``standoff`` is its height above
+   the face, and the grasp point sits at that height (the fusion rounds a thin bar down to about its
+   middle); ``approach = -n``;
+4. no protrusion ('far_edge'): for a hinged part the outer-face point farthest from the hinge line at
+   the face's mid-height (set in from the edge), for a sliding part the centre of its front face (the
+   largest free side: a drawer's front, a sliding panel's face).
+Every threshold is a fraction of the part's size (the diagonal of its robust bounds).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from gear.io.result import HandleResult, JointResult
+from gear.maths import object_scale, robust_bounds, unit
+
+
+_MIN_FACES = 20  # a part mesh with fewer triangles has no face to find a handle on
+_RANSAC_TRIES = 300  # plane hypotheses per outer face (seeded: the same mesh gives the same face)
+
+
+@dataclass(frozen=True)
+class HandleSettings:
+    """Closed-state decision and handle detection on the part meshes (table [mesh.handles])."""
+
+    enabled: bool = True
+    """Find the closed state and a handle of every movable part (false: result.json has neither)."""
+    closed_near_frac: float = 0.02
+    """A vertex counts as near the static body within this fraction of the object's size (also the
+    margin around the static mesh's bounding box) when deciding the closed state."""
+    closed_tie: float = 0.05
+    """Shares of near vertices closer than this are a tie, decided by the median distance instead."""
+    face_angle_deg: float = 25.0
+    """Faces within this angle of the outward direction make up the outer face (and refine it); a side
+    face counts when its normal is within 0.4 of this angle of the side's direction."""
+    face_bin_frac: float = 0.004
+    """Height-histogram bin of the outer-face search, fraction of the part size."""
+    face_peak_share: float = 0.25
+    """The outer face is the highest histogram peak holding at least this share of the largest one."""
+    high_frac: float = 0.012
+    """A protrusion vertex stands off the outer face by more than this fraction of the part size."""
+    link_frac: float = 0.06
+    """Protrusion vertices closer than this fraction of the part size belong to one protrusion."""
+    max_frac: float = 0.15
+    """Vertices standing off more than this fraction of the part size are not a handle (other geometry)."""
+    top_frac: float = 0.7
+    """The handle itself is the protrusion's part standing off more than this fraction of its height (the
+    fusion smears a bar towards the face, most on the side the cameras hardly see)."""
+    min_area_frac: float = 0.02
+    """A handle's area must reach the square of this fraction of the part size (noise is smaller)."""
+    edge_inset_frac: float = 0.02
+    """A 'far_edge' grasp is set in from the part's free edge by this fraction of the part size."""
+    free_share: float = 0.01
+    """A side of the part is free (may carry the handle) when less than this share of the static body's
+    vertices lies in front of it, within its outline."""
+    pinch_radius_frac: float = 0.05
+    """A 'far_edge' grasp's width is the part's thickness within this fraction of the part size of it."""
+
+
+@dataclass(frozen=True)
+class OuterFace:
+    """The plane of a part's outer face and its extent."""
+
+    normal: np.ndarray
+    """[3] unit outward normal n (away from the static body)."""
+    level: float
+    """Height of the face along n (the plane is {x: x . n = level})."""
+    points: np.ndarray
+    """[M, 3] mesh vertices on the face (within two histogram bins of the level, one connected piece)."""
+    size: float
+    """The part's size (diagonal of its robust bounds)."""
+    area: float
+    """Area of the mesh facing along n at the face's level (scene units squared)."""
+
+
+def closed_state(part: dict[str, trimesh.Trimesh], static: np.ndarray, scale: float,
+                 s: HandleSettings = HandleSettings()) -> tuple[str, dict]:
+    """The state (a key of ``part``: state -> mesh) in which the part is nearest ``static`` [S, 3], and
+    the per-state scores {state: {'near': share, 'median': distance}}."""
+    tol = s.closed_near_frac * scale
+    lo, hi = robust_bounds(static)
+    tree = cKDTree(static)
+    scores = {}
+    for state, mesh in part.items():
+        v = np.asarray(mesh.vertices, np.float64)  # [V, 3]
+        d, _ = tree.query(v)  # [V]
+        inside = np.all((v > lo - tol) & (v < hi + tol), axis=1)  # [V]
+        scores[state] = {"near": float(np.mean(inside | (d < tol))), "median": float(np.median(d))}
+    order = sorted(scores, key=lambda k: -scores[k]["near"])
+    best = order[0]
+    if len(order) > 1 and scores[order[0]]["near"] - scores[order[1]]["near"] < s.closed_tie:
+        best = min(order[:2], key=lambda k: scores[k]["median"])
+    return best, scores
+
+
+def outward_direction(points: np.ndarray, joint_type: str, axis, origin, opening: float) -> np.ndarray:
+    """[3] unit direction in which the part leaves the static body as it starts to open; ``opening`` is
+    the sign of the joint's motion from the closed to the open state."""
+    a = unit(np.asarray(axis, np.float64)) * np.sign(opening)
+    if joint_type == "prismatic":
+        return a
+    v = np.cross(a, np.asarray(points, np.float64) - np.asarray(origin, np.float64))  # [V, 3] velocities
+    return unit(v.sum(0))
+
+
+def outer_face(mesh: trimesh.Trimesh, n0: np.ndarray, s: HandleSettings = HandleSettings()) -> OuterFace:
+    """The outer face of ``mesh`` seen along ``n0``: its normal that of the flat patch of largest area
+    among the vertices facing along n0 (``face_normal``), its level the highest histogram peak of their
+    heights, its extent the largest connected piece of mesh at that level."""
+    v = np.asarray(mesh.vertices, np.float64)  # [V, 3]
+    size = object_scale(v)
+    bin_ = s.face_bin_frac * size
+    N = np.asarray(mesh.vertex_normals, np.float64)  # [V, 3]
+    area = _vertex_area(mesh)  # [V]
+    cos = np.cos(np.radians(s.face_angle_deg))
+    facing = np.abs(N @ n0) > cos  # [V] either orientation (front and back faces)
+    if facing.sum() < 3:
+        facing = np.ones(len(v), bool)
+    n = face_normal(v[facing], area[facing], unit(n0), cos, 0.5 * bin_)
+    facing = np.abs(N @ n) > cos
+    if facing.sum() < 3:
+        facing = np.ones(len(v), bool)
+    level = _top_level(v[facing] @ n, area[facing], bin_, s.face_peak_share)
+    piece = _largest_piece(mesh, facing & (np.abs(v @ n - level) < 2.0 * bin_), area)
+    return OuterFace(n, level, v[piece], size, float(area[piece].sum()))
+
+
+def face_normal(p: np.ndarray, area: np.ndarray, n0: np.ndarray, cos: float, band: float,
+                tries: int = _RANSAC_TRIES) -> np.ndarray:
+    """[3] unit normal (towards ``n0``) of the plane through the most area of the points ``p`` [F, 3]
+    (weights ``area`` [F]) within ``band`` of it, among planes within acos(``cos``) of n0: a seeded RANSAC
+    over area-weighted triples, then a least-squares fit to the winner's points. A flat front is found
+    even when a smeared edge or a mislabelled patch of another part tilts the mean of the normals."""
+    if len(p) < 3 or area.sum() <= 0:
+        return n0
+    rng = np.random.default_rng(0)
+    best, best_n = 0.0, n0
+    for i in rng.choice(len(p), size=(tries, 3), p=area / area.sum()):  # [3] a triple
+        n = np.cross(p[i[1]] - p[i[0]], p[i[2]] - p[i[0]])
+        if np.linalg.norm(n) < 1e-12:
+            continue
+        n = unit(n) * np.sign(unit(n) @ n0)
+        if n @ n0 < cos:
+            continue
+        score = float(area[np.abs((p - p[i[0]]) @ n) < band].sum())
+        if score > best:
+            best, best_n, at = score, n, np.abs((p - p[i[0]]) @ n) < band
+    if best <= 0:
+        return n0
+    q = p[at] - np.average(p[at], axis=0, weights=area[at])
+    n = np.linalg.eigh((q * area[at, None]).T @ q)[1][:, 0]  # [3] least-spread direction of the inliers
+    n = n * np.sign(n @ n0)
+    return n if n @ n0 >= cos else best_n
+
+
+def _largest_piece(mesh: trimesh.Trimesh, keep: np.ndarray, area: np.ndarray) -> np.ndarray:
+    """[V] bool: the connected piece (along mesh edges) of the ``keep`` vertices with the largest area."""
+    if keep.sum() == 0:
+        return keep
+    e = np.asarray(mesh.edges_unique)  # [E, 2]
+    e = e[keep[e[:, 0]] & keep[e[:, 1]]]
+    n = len(keep)
+    _, lab = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
+    sizes = np.bincount(lab[keep], weights=area[keep], minlength=lab.max() + 1)  # [C]
+    return keep & (lab == int(np.argmax(sizes)))
+
+
+def _top_level(h: np.ndarray, area: np.ndarray, bin_: float, share: float) -> float:
+    """The height of the highest histogram peak of ``h`` [F] (area-weighted by ``area`` [F]) holding at least
+    ``share`` of the largest peak: the outermost face, not a small protrusion's."""
+    counts, edges = np.histogram(h, bins=max(1, int(np.ceil((h.max() - h.min()) / bin_)) + 1), weights=area)
+    smooth = np.convolve(counts, [1, 2, 1], mode="same")  # [B] fusion noise spreads a plane over bins
+    k = int(np.flatnonzero(smooth >= share * smooth.max()).max())
+    centre = 0.5 * (edges[k] + edges[k + 1])
+    near = np.abs(h - centre) < 1.5 * bin_
+    return float(np.average(h[near], weights=area[near])) if area[near].sum() > 0 else float(centre)
+
+
+def _vertex_area(mesh: trimesh.Trimesh) -> np.ndarray:
+    """[V] a third of the area of the triangles around each vertex."""
+    area = np.zeros(len(mesh.vertices))
+    np.add.at(area, np.asarray(mesh.faces).ravel(), np.repeat(np.asarray(mesh.area_faces) / 3.0, 3))
+    return area
+
+
+def _in_face_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors spanning the plane orthogonal to ``n``."""
+    u = unit(np.cross(n, np.eye(3)[int(np.argmin(np.abs(n)))]))
+    return u, np.cross(n, u)
+
+
+def protrusion(mesh: trimesh.Trimesh, face: OuterFace, s: HandleSettings = HandleSettings()) -> np.ndarray | None:
+    """Vertex indices [M] of the largest protrusion off ``face``, or None when nothing stands off it enough."""
+    if len(face.points) < 3:
+        return None
+    v = np.asarray(mesh.vertices, np.float64)  # [V, 3]
+    dh = v @ face.normal - face.level  # [V] height above the face
+    basis = np.stack(_in_face_basis(face.normal), 1)  # [3, 2]
+    lo, hi = np.quantile(face.points @ basis, [0.001, 0.999], axis=0)  # [2] each: the face's extent
+    uv = v @ basis  # [V, 2]
+    over = np.all((uv >= lo) & (uv <= hi), axis=1)  # [V] in front of the face, not beside it
+    if not over.any() or np.quantile(dh[over], 0.999) > s.max_frac * face.size:
+        return None  # much of the part lies beyond this level: it is not an outer face
+    idx = np.flatnonzero(over & (dh > s.high_frac * face.size) & (dh < s.max_frac * face.size))  # [C]
+    if len(idx) < 3:
+        return None
+    pairs = cKDTree(v[idx]).query_pairs(s.link_frac * face.size, output_type="ndarray")  # [E, 2]
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(idx), len(idx)))
+    _, lab = connected_components(graph, directed=False)  # [C]
+    comp_area = np.bincount(lab, weights=_vertex_area(mesh)[idx])  # [K] area per protrusion
+    best = int(np.argmax(comp_area))
+    if comp_area[best] < (s.min_area_frac * face.size) ** 2:
+        return None
+    return idx[lab == best]
+
+
+def protrusion_handle(v: np.ndarray, face: OuterFace, s: HandleSettings = HandleSettings()) -> dict:
+    """Grasp frame of the protrusion vertices ``v`` [M, 3] on ``face``: its top (standing off more than
+    ``top_frac`` of its height) gives the in-face centre, the bar direction (principal axis) and extents."""
+    n = face.normal
+    dh = v @ n - face.level  # [M]
+    standoff = float(np.quantile(dh, 0.95))
+    top = v[dh >= s.top_frac * standoff]  # [T, 3] the bar / knob head, not the smear below it
+    u, w = _in_face_basis(n)
+    uv = top @ np.stack([u, w], 1)  # [T, 2]
+    lo, hi = np.quantile(uv, [0.02, 0.98], axis=0)
+    centre_uv = 0.5 * (lo + hi)
+    _, _, vt = np.linalg.svd(uv - uv.mean(0), full_matrices=False)
+    major, minor = vt[0], vt[1]  # [2] in-face directions: along the bar, across it
+    width, length = (float(np.subtract(*np.quantile((uv - centre_uv) @ d, [0.98, 0.02]))) for d in (minor, major))
+    depth = face.level + standoff  # the fused top: the fusion rounds a thin bar down to about its middle
+    position = centre_uv[0] * u + centre_uv[1] * w + depth * n
+    axis = unit(minor[0] * u + minor[1] * w)
+    return dict(position=position, approach=-n, axis=axis, width=width, length=length, standoff=standoff,
+                source="protrusion")
+
+
+def far_edge_handle(mesh: trimesh.Trimesh, face: OuterFace, joint_type: str, axis, origin,
+                    s: HandleSettings = HandleSettings()) -> dict:
+    """Grasp frame without a protrusion: the outer-face point farthest from the hinge line at the face's
+    mid-height, set in by ``edge_inset_frac`` (hinged), or the front face's centre (sliding)."""
+    n, p = face.normal, face.points  # [M, 3]
+    v = np.asarray(mesh.vertices, np.float64)
+    if joint_type == "prismatic":
+        lo, hi = robust_bounds(p)
+        c = 0.5 * (lo + hi)
+        position = c + (face.level - c @ n) * n
+        u, w = _in_face_basis(n)
+        ext_u, ext_w = (np.ptp(p @ d) for d in (u, w))
+        across = w if ext_u >= ext_w else u  # fingers close across the face's short side
+    else:
+        a, o = unit(np.asarray(axis, np.float64)), np.asarray(origin, np.float64)
+        a = unit(a - (a @ n) * n)  # the hinge direction in the face
+        t_lo, t_hi = robust_bounds(np.c_[(p - o) @ a, np.zeros((len(p), 2))])[:, 0]  # the face's extent along it
+        across = unit(np.cross(n, a))
+        across = across * np.sign(np.mean((p - o) @ across) or 1.0)  # in-face, away from the hinge
+        r_far = float(robust_bounds(np.c_[(p - o) @ across, np.zeros((len(p), 2))])[1, 0])
+        position = o + 0.5 * (t_lo + t_hi) * a + (r_far - s.edge_inset_frac * face.size) * across
+        position = position + (face.level - position @ n) * n  # mid-height, at the free edge, on the face
+    local = np.linalg.norm(v - position, axis=1) < s.pinch_radius_frac * face.size  # [V] the part around it
+    width = float(np.ptp(v[local] @ n)) if local.sum() >= 2 else 0.0  # pinch across the slab
+    return dict(position=position, approach=-n, axis=unit(across), width=width, length=0.0, standoff=0.0,
+                source="far_edge")
+
+
+def blocked(v: np.ndarray, static: np.ndarray, c: np.ndarray, tol: float) -> float:
+    """Share of the ``static`` [S, 3] points in front of the part ``v`` [V, 3] along ``c``: beyond the part's
+    extent by more than ``tol`` and within its outline seen along ``c``."""
+    basis = np.stack(_in_face_basis(c), 1)  # [3, 2]
+    lo, hi = np.quantile(v @ basis, [0.01, 0.99], axis=0)
+    uv = static @ basis  # [S, 2]
+    ahead = static @ c > np.quantile(v @ c, 0.99) + tol
+    return float(np.mean(ahead & np.all((uv >= lo) & (uv <= hi), axis=1)))
+
+
+def _side_directions(face: OuterFace, joint: JointResult) -> list[np.ndarray]:
+    """Two in-face directions along the part's sides: for a hinged part the hinge axis and the direction
+    across it, else the edges of the face's smallest enclosing rectangle."""
+    n = face.normal
+    if joint.type == "revolute":
+        a = unit(np.asarray(joint.axis, np.float64) - (np.asarray(joint.axis, np.float64) @ n) * n)
+        return [unit(np.cross(n, a)), a]
+    u, w = _in_face_basis(n)
+    uv = face.points @ np.stack([u, w], 1)  # [M, 2]
+    R = trimesh.bounds.oriented_bounds_2D(uv)[0][:2, :2] if len(uv) >= 3 else np.eye(2)  # [2, 2] rows: edges
+    return [unit(a * u + b * w) for a, b in R]
+
+
+def candidate_faces(mesh: trimesh.Trimesh, joint: JointResult, n0: np.ndarray, static: np.ndarray,
+                    s: HandleSettings) -> list[OuterFace]:
+    """The outer face along ``n0`` (turned round when the static body is in front of it and not behind),
+    then the part's other free sides that are real faces, larger first (see the module docstring)."""
+    v = np.asarray(mesh.vertices, np.float64)  # [V, 3]
+    tol = s.face_bin_frac * object_scale(v)
+    if blocked(v, static, n0, tol) > max(blocked(v, static, -n0, tol), s.free_share):
+        n0 = -n0
+    first = outer_face(mesh, n0, s)
+    sides = _side_directions(first, joint)
+    ext = [float(np.ptp(v @ d)) for d in sides]
+    thick = float(np.ptp(v @ first.normal))
+    order = [(ext[1 - i] * thick, sg * d) for i, d in enumerate(sides) for sg in (1.0, -1.0)]
+    order.sort(key=lambda t: -t[0])
+    faces = [first]
+    for _, c in order:
+        if blocked(v, static, c, tol) >= s.free_share:
+            continue
+        face = outer_face(mesh, c, s)
+        side = 0.1 * face.size  # a side holds a handle only when it is a real face, square to its direction
+        if face.normal @ c >= np.cos(np.radians(0.4 * s.face_angle_deg)) and face.area >= side * side:
+            faces.append(face)
+    return faces
+
+
+def part_handle(mesh: trimesh.Trimesh, joint: JointResult, closed: str, static: np.ndarray,
+                s: HandleSettings = HandleSettings()):
+    """(grasp frame dict in the closed state's world frame or None, evidence) of one part whose mesh ``mesh`` is
+    in state ``closed``, next to the static body's vertices ``static`` [S, 3]; the joint's axis line is the
+    same in both states (its own motion keeps it)."""
+    other = [k for k in joint.state_values if k != closed]
+    opening = joint.state_values[other[0]] - joint.state_values[closed] if other else 1.0
+    n0 = outward_direction(mesh.vertices, joint.type, joint.axis, joint.origin, opening or 1.0)
+    faces = candidate_faces(mesh, joint, n0, static, s)
+    if len(faces[0].points) < 3:
+        return None, {"source": None, "note": "no outer face found"}
+    found = next(((f, i) for f in faces if (i := protrusion(mesh, f, s)) is not None), None)
+    if found is not None:
+        face, idx = found
+        frame = protrusion_handle(np.asarray(mesh.vertices, np.float64)[idx], face, s)
+    else:  # a drawer's front is its outer face; a sliding panel's is its largest free side
+        face, idx = (faces[0] if joint.type == "revolute" else max(faces, key=lambda f: f.area)), None
+        frame = far_edge_handle(mesh, face, joint.type, joint.axis, joint.origin, s)
+    evidence = {"normal": face.normal.tolist(), "face_level": face.level, "part_size": face.size,
+                "sides_searched": len(faces), "protrusion_vertices": 0 if idx is None else int(len(idx)),
+                "source": frame["source"]}
+    return frame, evidence
+
+
+def _moved(frame: dict, T: np.ndarray) -> dict:
+    """``frame`` with its point and directions moved by the rigid motion ``T`` [4, 4]."""
+    R, t = T[:3, :3], T[:3, 3]
+    out = dict(frame, position=R @ frame["position"] + t)
+    out.update(approach=R @ frame["approach"], axis=R @ frame["axis"])
+    return out
+
+
+def find_handles(joints, meshes: dict, canonical: str, scale: float, s: HandleSettings = HandleSettings()):
+    """Closed state and handle of every joint's part. ``meshes`` {(part, state): trimesh} (part 0 the
+    static body); handles are returned in the ``canonical`` state's world frame.
+
+    Returns (joints with ``closed_state`` set, HandleResults, evidence {part name: record})."""
+    static = np.asarray(meshes[(0, canonical)].vertices, np.float64) if (0, canonical) in meshes else None
+    out_joints, handles, evidence = [], [], {}
+    for j in joints:
+        states = {st: m for (k, st), m in meshes.items() if k == j.part and len(m.faces) >= _MIN_FACES}
+        if static is None or not states:
+            out_joints.append(j)
+            continue
+        closed, scores = closed_state(states, static, scale, s)
+        out_joints.append(dataclasses.replace(j, closed_state=closed))
+        frame, rec = part_handle(states[closed], j, closed, static, s)
+        evidence[f"dynamic_{j.part}"] = {"closed_state": closed, "closed_scores": scores, **rec}
+        if frame is None:
+            continue
+        if closed != canonical:  # the closed mesh is the canonical one moved by the joint's motion
+            frame = _moved(frame, np.linalg.inv(np.asarray(j.transform, np.float64)))
+        handles.append(HandleResult(part=j.part, position=tuple(map(float, frame["position"])),
+                                    approach=tuple(map(float, frame["approach"])),
+                                    axis=tuple(map(float, frame["axis"])), width=float(frame["width"]),
+                                    length=float(frame["length"]), standoff=float(frame["standoff"]),
+                                    source=frame["source"]))
+    return out_joints, tuple(handles), evidence

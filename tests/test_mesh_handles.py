@@ -1,0 +1,101 @@
+"""Closed state and handle detection on part meshes (gear.mesh.handles): on densified procedural parts
+the closed state is the shut / pushed-in one, a bar handle is found within 1 cm of its true centre (the
+grasp sits on the bar's fused top: 6 mm off the middle of a 12 mm bar) in the canonical frame whichever
+state that is, and a part with no handle gets the point farthest from its hinge."""
+import numpy as np
+import pytest
+import trimesh
+
+from benchgen import procedural
+from gear.io.result import JointResult
+from gear.mesh.handles import closed_state, find_handles
+
+
+def _dense(mesh, size: float) -> trimesh.Trimesh:
+    """A fused-mesh stand-in: ``mesh`` subdivided to edges under ``size`` (flat faces get inner vertices)."""
+    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, size)
+    return trimesh.Trimesh(v, f, process=False)
+
+
+def _as_result(obj, canonical: str):
+    """(JointResults as a reconstruction writes them: value 0 in ``canonical``, transform canonical ->
+    other; {(part, state): dense mesh}; object size)."""
+    diag = obj.diagonal()
+    other = "start" if canonical == "end" else "end"
+    meshes = {(i, st): _dense(m, 0.015 * diag) for st in obj.states for i, m in enumerate(obj.posed_meshes(st))}
+    joints = []
+    for j in obj.joints:
+        q = {st: j.state_values[st] - j.state_values[canonical] for st in obj.states}
+        T = j.transform(j.state_values[other]) @ np.linalg.inv(j.transform(j.state_values[canonical]))
+        joints.append(JointResult(part=j.child, type=j.type, axis=tuple(j.axis), origin=tuple(j.origin),
+                                  state_values=q, transform=tuple(map(tuple, T))))
+    return joints, meshes, diag
+
+
+def _true_position(obj, part: int, state: str) -> np.ndarray:
+    T = obj.part_transforms(state)[part]
+    return T[:3, :3] @ obj.parts[part].handle.position + T[:3, 3]
+
+
+@pytest.fixture(scope="module", params=["cabinet_door", "drawer"])
+def case(request):
+    return request.param, procedural.make(request.param, seed=0)
+
+
+@pytest.mark.parametrize("canonical", ["end", "start"])
+def test_bar_handle_found_in_the_canonical_frame(case, canonical):
+    name, obj = case
+    joints, meshes, diag = _as_result(obj, canonical)
+    out, handles, evidence = find_handles(joints, meshes, canonical, diag)
+    assert [j.closed_state for j in out] == ["start"]  # shut door / pushed-in drawer
+    (h,) = handles
+    assert h.part == 1 and h.source == "protrusion"
+    assert np.linalg.norm(np.subtract(h.position, _true_position(obj, 1, canonical))) < 0.01
+    true = obj.parts[1].handle
+    R = obj.part_transforms(canonical)[1][:3, :3]
+    assert np.dot(h.approach, R @ true.approach) > 0.99  # into the face
+    assert abs(np.dot(h.axis, R @ true.axis)) > 0.95  # fingers close across the bar
+    assert abs(h.width - true.width) < 0.005 and abs(h.standoff - true.standoff) < 0.005
+    assert abs(h.length - true.length) < 0.15 * true.length
+    assert evidence["dynamic_1"]["closed_state"] == "start"
+
+
+def test_no_protrusion_gives_the_far_edge():
+    """A laptop lid has no handle: the grasp is on its outer face, at the edge away from the hinge."""
+    obj = procedural.make("laptop", seed=0)
+    joints, meshes, diag = _as_result(obj, "end")
+    out, (h,), _ = find_handles(joints, meshes, "end", diag)
+    assert out[0].closed_state == "start" and h.source == "far_edge" and h.standoff == 0.0
+    lid = obj.posed_meshes("end")[1]
+    j = obj.joints[0]
+
+    def radial(p):  # distance from the hinge line (its own rotation keeps it in place)
+        return np.linalg.norm(np.cross(np.asarray(p) - j.origin, j.axis), axis=-1)
+
+    assert radial(h.position) > 0.9 * radial(lid.vertices).max()  # near the free edge
+    assert np.linalg.norm(lid.nearest.on_surface([h.position])[1]) < 0.01 * diag  # on the lid
+
+
+def test_closed_state_is_the_one_nearest_the_static_body():
+    obj = procedural.make("drawer", seed=0)
+    posed = {st: obj.posed_meshes(st) for st in obj.states}
+    static = posed["start"][0].sample(4000, seed=0)
+    closed, scores = closed_state({st: _dense(m[1], 0.02) for st, m in posed.items()}, static, obj.diagonal())
+    assert closed == "start" and scores["start"]["near"] > scores["end"]["near"]
+
+
+def test_degenerate_parts_get_nothing():
+    obj = procedural.make("drawer", seed=0)
+    joints, meshes, diag = _as_result(obj, "end")
+    tiny = {k: (trimesh.creation.box(extents=[0.01] * 3) if k[0] == 1 else m) for k, m in meshes.items()}
+    out, handles, evidence = find_handles(joints, tiny, "end", diag)
+    assert handles == () and out[0].closed_state is None and evidence == {}
+
+
+def test_settings_nest_under_mesh():
+    """[mesh.handles] / --set mesh.handles.X=V reach the detector's settings."""
+    from gear.mesh.tsdf import MeshSettings
+    from gear_twin.config import apply_overrides, parse_set
+
+    s = apply_overrides(MeshSettings(), parse_set(["mesh.handles.high_frac=0.02"])["mesh"])
+    assert s.handles.high_frac == 0.02 and s.handles.link_frac == MeshSettings().handles.link_frac
