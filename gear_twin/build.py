@@ -16,7 +16,9 @@ end, so an error or Ctrl-C never leaves a half-written asset and never touches a
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
+import shutil
 import time
 from dataclasses import dataclass, field
 from typing import List, Optional
@@ -34,7 +36,7 @@ from gear.init.settings import InitSettings
 from gear.mesh.tsdf import MeshSettings
 from gear.recon.settings import ReconSettings
 from gear.reconstruct import PipelineSettings, reconstruct
-from gear_twin import logs
+from gear_twin import logs, retry
 from gear_twin.config import apply_overrides, load_preset, merge, parse_set, preset_path
 from gear_twin.progress import StageProgress
 from gear_twin.report import write_outputs
@@ -45,6 +47,9 @@ from twin.from_result import result_to_object
 from twin.settings import ExportSettings
 
 STAGES = ("inputs", "reconstruct", "export", "check", "report")
+
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -63,6 +68,15 @@ class BuildSettings:
     """Input views per state shown in report.html."""
     seed: int = 0
     """Seed of the pre-check's subsample."""
+    retry: tuple[str, ...] = ("fewer_parts", "budget")
+    """When the asset fails its check, build again with these strategies, in order, until one passes
+    (gear_twin.retry): 'fewer_parts' drops the weakest movable part (the coarse init's next-best model,
+    K - 1 parts; skipped with --num-parts or one part), 'budget' doubles the fit and EM iterations. The
+    asset kept is the first attempt that passes, else the one with the fewest failed checks; build.json
+    lists every attempt. Empty = never retry."""
+    retry_time_cap_s: float = 900.0
+    """A retry starts only if the build's wall time so far plus the expected time of the retry (the first
+    attempt's, twice that for 'budget') stays within this many seconds."""
 
 
 @dataclass(frozen=True)
@@ -96,6 +110,10 @@ class Outcome:
     degraded: list
     result: object = None
     report: object = None
+    attempts: list = field(default_factory=list)
+    """One record per reconstruct -> export -> check (gear_twin.retry.Attempt.record), the first first."""
+    retry_note: str | None = None
+    """What the retries did (None when the first asset passed)."""
 
 
 def _seeded(st, seed):
@@ -140,6 +158,9 @@ def resolve_settings(preset: Optional[str], sets: List[str], seed: Optional[int]
     try:
         table = merge(load_preset(preset) if preset else {}, parse_set(sets or []))
         build = _seeded(apply_overrides(BuildSettings(), table.pop("build", None)), seed)
+        unknown = [st for st in build.retry if st not in retry.STRATEGIES]
+        if unknown:
+            raise ValueError(f"build.retry: unknown strategies {unknown}; use any of {list(retry.STRATEGIES)}")
         pipe = pipeline_settings(None, {k: v for k, v in table.items() if k not in ("export", "check")}, seed)
         pipe, device_notes = _device_pipeline(pipe, device)
         exp = _seeded(apply_overrides(ExportSettings(), table.get("export")), seed)
@@ -215,33 +236,75 @@ def _fix_check_paths(report, tmp: str, final: str):
     return fixed
 
 
-def _stage_reconstruct(scene, eff: Effective, tmp: str, prog: StageProgress):
-    prog.start("reconstruct", "surfels -> coarse init -> EM -> meshes")
-    rdir = os.path.join(tmp, "result")
+def _stage_reconstruct(scene, eff: Effective, work: str, prog: StageProgress, tag: str = ""):
+    stage = "reconstruct" + tag
+    prog.start(stage, "surfels -> coarse init -> EM -> meshes"
+               + (f" (K = {eff.run['num_parts']})" if tag and eff.run.get("num_parts") else ""))
+    rdir = os.path.join(work, "result")
     os.makedirs(rdir)
     result, meshes = reconstruct(scene, eff.pipeline, num_parts=eff.run["num_parts"], out_dir=rdir,
-                                 progress=lambda m: prog.say("reconstruct", m))
+                                 progress=lambda m: prog.say(stage, m))
     check_parts(result, eff.run["num_parts"])
     save_result(result, rdir, meshes)
-    prog.done("reconstruct", f"{len(result.joints)} movable part(s): " + ", ".join(j.type for j in result.joints))
+    prog.done(stage, f"{len(result.joints)} movable part(s): " + ", ".join(j.type for j in result.joints))
     return result, rdir
 
 
-def _stage_export(result, rdir: str, eff: Effective, tmp: str, final: str, urdf_name: str, prog: StageProgress):
-    prog.start("export", "URDF + MJCF, collision, inertia")
+def _stage_export(result, rdir: str, eff: Effective, work: str, final: str, urdf_name: str, prog: StageProgress,
+                  tag: str = ""):
+    prog.start("export" + tag, "URDF + MJCF, collision, inertia")
     obj = result_to_object(result, rdir, eff.export.name)
     obj = dataclasses.replace(obj, meta={**obj.meta, "result_dir": os.path.join(final, "result")})
-    paths = export(obj, tmp, eff.export, urdf_name=urdf_name)
-    prog.done("export", f"{len(obj.parts)} links, {len(obj.joints)} joints")
+    paths = export(obj, work, eff.export, urdf_name=urdf_name)
+    prog.done("export" + tag, f"{len(obj.parts)} links, {len(obj.joints)} joints")
     return paths
 
 
-def _stage_check(paths, obj_dir: str, rdir: str, eff: Effective, tmp: str, final: str, prog: StageProgress):
-    prog.start("check", "MuJoCo + PyBullet vs the capture")
-    report = validate(paths, obj_dir, eff.check, result=rdir, out_dir=os.path.join(tmp, "check"))
-    report = _fix_check_paths(report, tmp, final)
-    prog.done("check", "PASS" if report.passed else f"FAIL ({len(report.failures)} of {len(report.checks)} checks)")
+def _stage_check(paths, obj_dir: str, rdir: str, eff: Effective, work: str, final: str, prog: StageProgress,
+                 tag: str = ""):
+    prog.start("check" + tag, "MuJoCo + PyBullet vs the capture")
+    report = validate(paths, obj_dir, eff.check, result=rdir, out_dir=os.path.join(work, "check"))
+    report = _fix_check_paths(report, work, final)
+    prog.done("check" + tag, "PASS" if report.passed else f"FAIL ({len(report.failures)} of {len(report.checks)} checks)")
     return report
+
+
+def _attempt(strategy: str, scene, eff: Effective, work: str, final: str, obj_dir: str, urdf_name: str,
+             prog: StageProgress, tag: str = "") -> retry.Attempt:
+    """Reconstruct -> export -> check into ``work`` (the staging folder, or a retry's folder inside it)."""
+    t0 = time.perf_counter()
+    result, rdir = _stage_reconstruct(scene, eff, work, prog, tag)
+    paths = _stage_export(result, rdir, eff, work, final, urdf_name, prog, tag)
+    report = _stage_check(paths, obj_dir, rdir, eff, work, final, prog, tag)
+    return retry.Attempt(strategy, work, result, rdir, paths, report, time.perf_counter() - t0)
+
+
+def _attempts(scene, eff: Effective, tmp: str, final: str, obj_dir: str, urdf_name: str, prog: StageProgress,
+              t0: float) -> tuple[retry.Attempt, list[retry.Attempt]]:
+    """The first attempt and, when its asset fails the check, the retries of ``BuildSettings.retry``; the
+    kept attempt's files end up in ``tmp``. Returns (kept, every attempt)."""
+    first = _attempt("first", scene, eff, tmp, final, obj_dir, urdf_name, prog)
+    attempts = [first]
+    for k, (strategy, e) in enumerate(retry.plan(eff, first) if not first.report.passed else [], start=1):
+        if not retry.fits(eff, strategy, first, time.perf_counter() - t0):
+            log.info("retry %s skipped: it would pass the time cap of %.0f s", strategy, eff.build.retry_time_cap_s)
+            continue
+        try:
+            attempts.append(_attempt(strategy, scene, e, retry.retry_folder(tmp, k, strategy), final, obj_dir,
+                                     urdf_name, prog, f"+{strategy}"))
+        except InputError as err:  # e.g. the reconstruction found fewer parts than asked for
+            log.info("retry %s gave no asset: %s", strategy, err)
+            continue
+        if attempts[-1].report.passed:
+            break
+    kept = retry.best(attempts)
+    for a in attempts:
+        if a is not kept and a.folder != tmp:
+            shutil.rmtree(a.folder, ignore_errors=True)
+    if kept is not first:
+        retry.adopt(kept, tmp, urdf_name)
+        kept = dataclasses.replace(kept, folder=tmp, rdir=os.path.join(tmp, "result"))
+    return kept, attempts
 
 
 def run_build(obj_dir: str, out: str, eff: Effective, overwrite: bool, console) -> Outcome:
@@ -262,16 +325,15 @@ def run_build(obj_dir: str, out: str, eff: Effective, overwrite: bool, console) 
         pre = motion_precheck(scene, eff.build)
         prog.done("inputs", f"{sum(len(s.train) for s in scene.states)} train views, motion pre-check ok")
         with staged_dir(final, overwrite) as tmp, logs.log_file(os.path.join(tmp, "build.log")):
-            result, rdir = _stage_reconstruct(scene, eff, tmp, prog)
-            paths = _stage_export(result, rdir, eff, tmp, final, os.path.basename(out), prog)
-            report = _stage_check(paths, obj_dir, rdir, eff, tmp, final, prog)
+            kept, attempts = _attempts(scene, eff, tmp, final, obj_dir, os.path.basename(out), prog, t0)
+            result, paths, report = kept.result, kept.paths, kept.report
             prog.start("report", "report.html")
             degraded = list(dict.fromkeys(eff.run.get("notes", []) + list(result.degraded)
                                           + list(paths.report.degraded)))
             timings = {**prog.timings, "total_before_report": time.perf_counter() - t0}
             outcome = Outcome(final, os.path.join(final, os.path.basename(out)), report.passed,
                               [f"{c.group}:{c.name} {c.detail}".strip() for c in report.failures], timings, degraded,
-                              result, report)
+                              result, report, [a.record() for a in attempts], retry.note(kept, attempts))
             write_outputs(tmp, scene, result, paths.report, report, eff, outcome, pre)
             prog.done("report", "report.html")
     outcome.timings.pop("total_before_report", None)

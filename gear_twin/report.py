@@ -277,6 +277,7 @@ def write_outputs(out_dir: str, scene, result, asset_report: ExportReport, check
     write_settings(out_dir, eff)
     status = {"status": "passed" if outcome.passed else "failed", "failures": outcome.failures,
               "degraded": outcome.degraded, "timings": outcome.timings, "precheck": pre,
+              "attempts": outcome.attempts, "retry": outcome.retry_note,
               "joints": [{"part": j.part, "type": j.type, "axis": j.axis, "origin": j.origin,
                           "state_values": j.state_values} for j in result.joints]}
     write_json(os.path.join(out_dir, "build.json"), status)

@@ -10,8 +10,10 @@ TINY = dict(views=12, test_views=2, res=64, seed=0)
 
 CUT = [f"--set={kv}" for kv in (
     "recon.iterations=10", "em.iterations=10", "em.alternate_every=5", "em.classify_at=5", "em.test_views=1",
-    "mesh.voxel_frac=0.01", "export.collision=convex_hull", "check.observed.max_views=6", "check.physics.sim_seconds=2")]
-"""``--set`` flags cutting the fast preset further for the tiny scene (a ~40 s CPU build)."""
+    "mesh.voxel_frac=0.01", "export.collision=convex_hull", "check.observed.max_views=6", "check.physics.sim_seconds=2",
+    "build.retry=")]
+"""``--set`` flags cutting the fast preset further for the tiny scene (a ~40 s CPU build; its asset fails the
+check at this size, so no retries: test_build.py covers them with a replayed reconstruction)."""
 
 
 def tiny_scene(tmp_path_factory, name: str = "cabinet_door", static: bool = False) -> str:

@@ -241,3 +241,48 @@ def test_view_serves_the_built_asset(built):
         assert set(states) == {"start", "end"} and all(len(v) == 1 for v in states.values())
     finally:
         server.stop()
+
+
+def _check_passing_from_call(n: int, monkeypatch):
+    """gear_twin.build.validate replaced: the real check, with every failure dropped from call ``n`` on."""
+    import gear_twin.build
+
+    real, calls = gear_twin.build.validate, []
+
+    def fake(*a, **k):
+        rep = real(*a, **k)
+        calls.append(rep.passed)
+        if len(calls) >= n:
+            rep = dataclasses.replace(rep, checks=tuple(c for c in rep.checks if c.passed))
+        return rep
+
+    monkeypatch.setattr(gear_twin.build, "validate", fake)
+    return calls
+
+
+@pytest.mark.parametrize("passes_on", [2, None])
+def test_a_failed_check_is_retried_and_the_verdict_stays_honest(built, tmp_path, monkeypatch, passes_on):
+    """The first asset fails its check -> the build tries the next strategy; it keeps the attempt that passes
+    (exit 0), or, when none does, the one with the fewest failures, still FAILED (exit 1); build.json lists
+    every attempt and no retry folder is left behind."""
+    import gear_twin.build
+
+    scene, out, _ = built
+    monkeypatch.setattr(gear_twin.build, "reconstruct", _replay(os.path.join(out, "result")))
+    calls = _check_passing_from_call(passes_on or 99, monkeypatch)
+    res = invoke(build_args(scene, str(tmp_path / "o"), "--set", "check.observed.iou_min=1.01",
+                            "--set", "build.retry=fewer_parts,budget"))
+    info = json.load(open(tmp_path / "o" / "build.json"))
+    strategies = [a["strategy"] for a in info["attempts"]]
+    assert strategies == ["first", "budget"], strategies  # one part: fewer_parts does not apply
+    assert len(calls) == 2 and calls[0] is False
+    if passes_on:
+        assert res.exit_code == 0, res.output
+        assert [a["passed"] for a in info["attempts"]] == [False, True] and info["status"] == "passed"
+        assert "kept budget" in info["retry"] and "retried" in res.output
+    else:
+        assert res.exit_code == 1, res.output
+        assert info["status"] == "failed" and (tmp_path / "o" / "FAILED").is_file()
+        assert not any(a["passed"] for a in info["attempts"]) and "kept first" in info["retry"]
+    assert not [f for f in os.listdir(tmp_path / "o") if f.startswith(".attempt")]
+    assert leftovers(str(tmp_path)) == []

@@ -48,6 +48,8 @@ def build(
 
 
 def _summary(console: Console, o) -> None:
+    if o.retry_note:
+        console.print(f"retried: {escape(o.retry_note)}", highlight=False)
     for d in o.degraded:
         console.print(f"[yellow]degraded:[/yellow] {escape(d)}", highlight=False)
     console.print("timings: " + ", ".join(f"{k} {v:.1f}s" for k, v in o.timings.items()))

@@ -1,0 +1,120 @@
+"""A build that uses its own check: when the first asset fails, build again with the next strategy and keep
+the attempt the check likes best. The verdict stays honest: the asset kept is the first attempt that
+passes, else the one with the fewest failed checks (still marked FAILED), and build.json lists every
+attempt with its parts, verdict and time. Ground truth is never read.
+
+Strategies (``BuildSettings.retry``):
+- ``fewer_parts``: the reconstruction's next-best model, one movable part fewer (``--num-parts K-1``): the
+  coarse init keeps its K-1 strongest parts, so a spurious part (a sliver, a part seen twice) goes.
+- ``budget``: twice the per-state fit and EM iterations (same schedule ratios).
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+from dataclasses import dataclass
+from typing import Optional
+
+STRATEGIES = ("fewer_parts", "budget")
+"""The strategies ``BuildSettings.retry`` may name."""
+
+
+@dataclass
+class Attempt:
+    """One reconstruct -> export -> check of a build, in its own folder until it is kept."""
+
+    strategy: str
+    """'first' or a strategy name."""
+    folder: str
+    """Where its result/, check/ and asset files are."""
+    result: object
+    rdir: str
+    paths: object
+    report: object
+    seconds: float
+
+    def record(self) -> dict:
+        """Its line in build.json."""
+        return {"strategy": self.strategy, "parts": len(self.result.joints),
+                "joint_types": [j.type for j in self.result.joints], "passed": bool(self.report.passed),
+                "failed_checks": len(self.report.failures),
+                "failures": [f"{c.group}:{c.name} {c.detail}".strip() for c in self.report.failures][:10],
+                "seconds": round(self.seconds, 1)}
+
+
+def strategy_settings(eff, strategy: str, first: Attempt):
+    """The build settings of a retry with ``strategy`` after ``first``, or None when it does not apply."""
+    if strategy == "fewer_parts":
+        k = len(first.result.joints)
+        if eff.run.get("num_parts") is not None or k < 2:
+            return None
+        return dataclasses.replace(eff, run={**eff.run, "num_parts": k - 1})
+    if strategy == "budget":
+        p = eff.pipeline
+        em = dataclasses.replace(p.em, iterations=2 * p.em.iterations, alternate_every=2 * p.em.alternate_every,
+                                 classify_at=2 * p.em.classify_at)
+        recon = dataclasses.replace(p.recon, iterations=2 * p.recon.iterations)
+        return dataclasses.replace(eff, pipeline=dataclasses.replace(p, em=em, recon=recon))
+    raise ValueError(f"unknown retry strategy {strategy!r}; use one of {STRATEGIES}")
+
+
+def expected_seconds(strategy: str, first: Attempt) -> float:
+    """How long a retry with ``strategy`` should take, from the first attempt."""
+    return first.seconds * (2.0 if strategy == "budget" else 1.0)
+
+
+def best(attempts: list[Attempt]) -> Attempt:
+    """The first attempt that passed, else the one with the fewest failed checks (the earliest on a tie)."""
+    passed = [a for a in attempts if a.report.passed]
+    return passed[0] if passed else min(attempts, key=lambda a: len(a.report.failures))
+
+
+ASSET_ENTRIES = ("result", "check", "assets", "README.md", "export_report.json", "scene.xml")
+"""What an attempt writes into its folder besides the URDF and the MJCF (named after the URDF)."""
+
+
+def adopt(attempt: Attempt, root: str, urdf_name: str) -> None:
+    """Move a retry's files from its folder into the build folder ``root``, replacing the first attempt's."""
+    stem = urdf_name[: -len(".urdf")]
+    for name in ASSET_ENTRIES + (urdf_name, f"{stem}.xml"):
+        dst, src = os.path.join(root, name), os.path.join(attempt.folder, name)
+        if os.path.isdir(dst):
+            shutil.rmtree(dst)
+        elif os.path.exists(dst):
+            os.remove(dst)
+        if os.path.exists(src):
+            os.rename(src, dst)
+    shutil.rmtree(attempt.folder, ignore_errors=True)
+
+
+def retry_folder(root: str, k: int, strategy: str) -> str:
+    """A hidden folder inside the build's staging folder for retry ``k``."""
+    path = os.path.join(root, f".attempt-{k}-{strategy}")
+    os.makedirs(path)
+    return path
+
+
+def plan(eff, first: Attempt) -> list[tuple[str, object]]:
+    """(strategy, settings) of the retries that apply, in order, as far as the time cap allows (checked
+    again before each one starts: ``fits``)."""
+    out = []
+    for st in eff.build.retry:
+        e = strategy_settings(eff, st, first)
+        if e is not None:
+            out.append((st, e))
+    return out
+
+
+def fits(eff, strategy: str, first: Attempt, elapsed: float) -> bool:
+    """Whether a retry with ``strategy`` may start after ``elapsed`` seconds of the build."""
+    return elapsed + expected_seconds(strategy, first) <= eff.build.retry_time_cap_s
+
+
+def note(kept: Attempt, attempts: list[Attempt]) -> Optional[str]:
+    """The one-line summary of the retries for the terminal (None when there was none)."""
+    if len(attempts) == 1:
+        return None
+    tried = ", ".join(f"{a.strategy} ({'PASS' if a.report.passed else f'{len(a.report.failures)} failed'})"
+                      for a in attempts)
+    return f"the first asset failed its check; tried {tried}; kept {kept.strategy}"
