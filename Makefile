@@ -26,7 +26,7 @@ $(VENV)/.installed: pyproject.toml $(BIN)/python
 	@# torch first: a bare torch requirement would pull a multi-GB CUDA build
 	$(BIN)/pip install -q "$(TORCH_PIN)"
 	@# batch: Ray, for gear-twin batch --ray (its tests run in the default suite)
-	$(BIN)/pip install -q -e ".[dev,batch]"
+	$(BIN)/pip install -q -e ".[dev,batch,envs]"
 	touch $@
 
 install: $(VENV)/.installed

@@ -104,3 +104,30 @@ def bench_suite_cmd(
     s = run.summary
     typer.echo(f"success {s['success']}% of {s['scored']} (single {s['success_single']}%, 2+ {s['success_multi']}%); "
                f"check agrees {s['check_agreement']}%; wrote {os.path.join(out, 'suite.md')}")
+
+
+@bench_app.command("env")
+def bench_env_cmd(
+    assets: List[str] = typer.Argument(..., help="Asset folder(s), or folders of them."),
+    steps: int = typer.Option(2000, "--steps", help="Environment steps timed per configuration."),
+    render_steps: int = typer.Option(200, "--render-steps", help="Steps timed with rendering."),
+    policy: bool = typer.Option(False, "--policy", help="Run the scripted handle opener on every asset instead."),
+    target: str = typer.Option("open", "--target", help="--policy target: open | closed | a fraction of the range."),
+    all_joints: bool = typer.Option(False, "--all-joints", help="--policy: every graspable joint, not the first."),
+    seed: int = typer.Option(0, "--seed"),
+    verbose: bool = VERBOSE,
+    quiet: bool = QUIET,
+):
+    """GearTwin/Articulate-v0 steps/s on one core (with / without rendering), or --policy: opener success."""
+    setup_logging(verbose, quiet)
+    from gear_twin.bench import env as bench  # optional: gymnasium (the envs extra) and MuJoCo
+
+    folders = bench.expand(assets)
+    if policy:
+        tgt = target if target in ("open", "closed") else float(target)
+        typer.echo("\n".join(bench.opener_table(bench.open_all(folders, tgt, seed, all_joints=all_joints))))
+        return
+    cpu = bench.pin_to_one_core()
+    rates = [bench.step_rate(a, steps, False, seed) for a in folders]
+    rates += [bench.step_rate(a, render_steps, True, seed) for a in folders]
+    typer.echo("\n".join(bench.rate_table(rates, cpu)))

@@ -1,0 +1,129 @@
+"""A scripted "open joint j by its handle" policy for ``ArticulateEnv``, for revolute and prismatic joints.
+
+Why scripted: it shows that an asset can be opened the way its export says (handle site frame, q = 0
+closed, opening positive) and it is the yardstick of the benchmark (``gear-twin bench env --policy``).
+It reads the environment's state (a privileged expert, not a learned policy): the handle site's frame, the
+joint's axis and anchor and the hand's target.
+
+Phases: ``approach`` (to ``pregrasp`` in front of the handle, each finger ``finger_margin`` beyond half the
+handle's width), ``insert`` (to the environment's grasp point, ``grasp_depth`` x standoff into the handle),
+``close`` (fingers shut for ``close_time``), ``pull`` (each step the hand's target goes to where the held
+point, the TCP, would be with the joint at a reference that runs toward the target at ``hinge_speed`` /
+``slide_speed``, at most ``max_lead`` ahead: rotated about the hinge axis through its anchor, or moved
+along the slide axis; the hand turns about world z with the handle's approach direction).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from twin.envs.articulate import ArticulateEnv
+from twin.envs.settings import OpenerSettings
+
+PHASES = ("approach", "insert", "close", "pull")
+
+
+def _signed_yaw(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle about world z from the horizontal part of ``a`` [3] to that of ``b`` [3] (0 if either is vertical)."""
+    if np.hypot(a[0], a[1]) < 1e-6 or np.hypot(b[0], b[1]) < 1e-6:
+        return 0.0
+    return float(np.arctan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1]))
+
+
+class HandleOpener:
+    """Call ``reset()`` after each ``env.reset``, then ``act()`` for each step's action."""
+
+    def __init__(self, env, settings: OpenerSettings = OpenerSettings()):
+        self.env: ArticulateEnv = env.unwrapped
+        self.s = settings
+        self.reset()
+
+    def reset(self) -> None:
+        self.phase, self.phase_steps, self.q_ref = "approach", 0, None
+
+    @property
+    def dt(self) -> float:
+        return self.env.settings.frame_skip * self.env.scene.model.opt.timestep
+
+    def _advance(self, done: bool) -> None:
+        self.phase_steps += 1
+        if done or self.phase_steps * self.dt > self.s.phase_timeout:
+            self.phase, self.phase_steps = PHASES[min(PHASES.index(self.phase) + 1, len(PHASES) - 1)], 0
+
+    def act(self, obs=None) -> np.ndarray:
+        """The next action [5] (``obs`` is not needed: the policy reads the environment's state)."""
+        env, s = self.env, self.s
+        d, j = env.data, env.joint
+        rot = d.site_xmat[j.site].reshape(3, 3)  # [3, 3] handle frame: close, along, approach
+        grasp = env.grasp_point()  # [3]
+        tcp = d.site_xpos[env.scene.tcp]  # [3]
+        # pre-shape: each finger half the handle's width plus a margin out, so it clears neighbouring faces
+        opening = min(j.half[0] + s.finger_margin, env.settings.gripper.max_opening)
+        grip = 1.0 - 2.0 * opening / env.settings.gripper.max_opening
+        if self.phase == "approach":
+            goal = grasp - (s.pregrasp + env.settings.grasp_depth * 2.0 * j.half[2]) * rot[:, 2]
+            self._advance(np.linalg.norm(tcp - goal) < s.settle_tol)
+        elif self.phase == "insert":
+            goal = grasp
+            self._advance(np.linalg.norm(tcp - goal) < s.settle_tol)
+        elif self.phase == "close":
+            goal, grip = grasp, 1.0
+            self._advance(self.phase_steps * self.dt >= s.close_time)
+        else:
+            goal, grip = self._pull_goal(tcp.copy()), 1.0
+        return self._action(goal, rot[:, 2], grip)
+
+    def _pull_goal(self, grasp: np.ndarray) -> np.ndarray:
+        """Where the held point (``grasp``: the TCP, fixed to the part once grasped) would be with the joint at
+        the reference ``q_ref``, which runs toward the target at the joint's speed and at most ``max_lead``
+        (along the point's path) ahead of the joint, so the weld pulls harder while the joint lags and stops
+        pulling at the target."""
+        env, s = self.env, self.s
+        d, j, m = env.data, env.joint, env.scene.model
+        q = float(d.qpos[j.qpos_adr])
+        jid = m.joint(j.name).id
+        axis, anchor = d.xaxis[jid].copy(), d.xanchor[jid].copy()  # [3], [3]
+        if self.q_ref is None:
+            self.q_ref = q
+        err = env.target_q - self.q_ref
+        vmax = s.slide_speed if j.slide else s.hinge_speed
+        self.q_ref += float(np.sign(err) * min(vmax * self.dt, abs(err)))
+        radius = 1.0 if j.slide else max(np.linalg.norm(np.cross(axis, grasp - anchor)), 1e-3)
+        lead = s.max_lead / radius
+        self.q_ref = float(np.clip(self.q_ref, q - lead, q + lead))
+        dq = self.q_ref - q
+        if j.slide:
+            return grasp + axis * dq
+        r = grasp - anchor  # [3] Rodrigues rotation of the grasp point about the hinge by dq
+        c, sn = np.cos(dq), np.sin(dq)
+        return anchor + r * c + np.cross(axis, r) * sn + axis * np.dot(axis, r) * (1.0 - c)
+
+    def _action(self, goal: np.ndarray, approach: np.ndarray, grip: float) -> np.ndarray:
+        """Action that moves the hand's target toward ``goal`` [3] at most at the phase's speed and turns the
+        hand target's z toward ``approach`` [3]."""
+        env, s = self.env, self.s
+        target = env.data.mocap_pos[env.scene.mocap]  # [3]
+        delta = goal - target
+        if self.phase in ("approach", "insert"):
+            step = s.approach_speed * self.dt
+            norm = np.linalg.norm(delta)
+            delta = delta * min(1.0, step / max(norm, 1e-12))
+        target_z = env.target_rotation()[:, 2]  # [3] the hand target's z (not the hand's: no wind-up)
+        dyaw = _signed_yaw(target_z, approach)
+        a = np.concatenate([delta / env.settings.max_dpos, [dyaw / env.settings.max_dyaw, grip]])  # [5]
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+
+def run_opener(env, seed: int = 0, max_steps: int | None = None, on_frame=None, settings: OpenerSettings = OpenerSettings()):
+    """One episode of ``HandleOpener`` in ``env``. ``on_frame(env)`` is called after each step (e.g. to
+    render). Returns (success, final info, steps)."""
+    obs, info = env.reset(seed=seed)
+    policy = HandleOpener(env, settings)
+    steps, limit = 0, max_steps or getattr(env.spec, "max_episode_steps", None) or 1000
+    while steps < limit:
+        obs, _, terminated, truncated, info = env.step(policy.act(obs))
+        steps += 1
+        if on_frame is not None:
+            on_frame(env)
+        if terminated or truncated:
+            break
+    return bool(info["success"]), info, steps
