@@ -6,6 +6,8 @@ number of movable parts without K and every initial axis within 10° of ground t
 gear.metrics)."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -287,3 +289,36 @@ def test_axis_slides_scan_every_length_along_the_object_axes():
     assert len(best) == 2 and np.allclose(best[0][:3, :3], np.eye(3))
     assert np.linalg.norm(best[0][:3, 3] - true) <= 0.5 * g
     assert axis_slides(ctx, score, 0) == []
+
+
+@pytest.mark.parametrize("scale", [0.3, 3.0])
+def test_the_shorter_of_two_equal_motions_is_the_part(scale):
+    """Two identical drawer fronts side by side: the pulled drawer's voxels are explained nearly as well by
+    its own short pull as by a long slide onto its neighbour's front. Within ``accept.slide_tie`` the pull is
+    the part, whatever the object's size; a rotation is never swapped for a slide; without the tie-break
+    the better-scoring slide wins."""
+    s = InitSettings()
+    c = s.costs
+    n = 200
+    g = 0.01 * scale
+    grid = voxels.VoxelGrid(np.zeros(3), g, (100, 100, 100))  # voxel_frac of the diagonal: diag = g / voxel_frac
+    centers = [np.random.default_rng(0).random((n, 3)) * 10 * g]
+    ident = [np.full(n, c.violating)]
+    cov = np.arange(n)
+
+    def shift(t):
+        T = np.eye(4)
+        T[:3, 3] = t
+        return T
+
+    slide = Hypothesis(0, shift([60 * g, 0.0, 0.0]), np.full(n, c.supported), cov, "slide onto the neighbour")
+    pull = Hypothesis(0, shift([0.0, -8 * g, 0.0]), np.r_[np.full(n - 5, c.supported), np.full(5, c.neutral)],
+                      np.where(cov < n - 5, cov, -1), "pull")  # a shade worse: 5 of its voxels land in unseen space
+    assert select_parts([slide, pull], ident, centers, grid, s).parts[0].source == "pull"
+    far = Hypothesis(0, shift([0.0, -8 * g, 0.0]), np.r_[np.full(n - 60, c.supported), np.full(60, c.neutral)],
+                     np.where(cov < n - 60, cov, -1), "pull that explains much less")
+    assert select_parts([slide, far], ident, centers, grid, s).parts[0].source == "slide onto the neighbour"
+    flip = Hypothesis(0, rotation_about_line([1.0, 0, 0], [0, 0, 0], np.pi), np.full(n, c.supported), cov, "flip")
+    assert select_parts([flip, pull], ident, centers, grid, s).parts[0].source == "flip"
+    off = dataclasses.replace(s, accept=dataclasses.replace(s.accept, slide_tie=0.0))
+    assert select_parts([slide, pull], ident, centers, grid, off).parts[0].source == "slide onto the neighbour"

@@ -84,6 +84,9 @@ class Verdict:
     """The hypothesis's source."""
     rejected_for: tuple[str, ...]
     """Failed criteria ('gain', 'moved', 'coverage', 'colocated'); empty when acceptable."""
+    displacement: float = 0.0
+    """Mean displacement of the voxels it takes over, as a fraction of the object's diagonal (rounded to
+    0.001): the shorter of two tied slides is the part (``accept.slide_tie``)."""
 
     @property
     def ok(self) -> bool:
@@ -100,7 +103,8 @@ class Verdict:
     def _fields(self) -> dict:
         return dict(cluster=self.cluster, gain=self.gain, voxels=self.voxels, gain_per_voxel=self.gain_per_voxel,
                     moved_frac=self.moved_frac, new_coverage=self.new_coverage, source=self.source,
-                    rejected_for=list(self.rejected_for))
+                    rejected_for=list(self.rejected_for), displacement=self.displacement)
+
 
 
 @dataclass(frozen=True)
@@ -135,7 +139,8 @@ def select_parts(hyps: list[Hypothesis], identity: list[np.ndarray], centers: li
     used: set[int] = set()
     while max_parts is None or len(parts) < max_parts:
         recs = [r for e_i, e in enumerate(hyps) if e_i not in used
-                for r in [_verdict(e_i, e, cur, labels, identity, covered, settings, relax, min_vox)] if r]
+                for r in [_verdict(e_i, e, cur, labels, identity, covered, settings, relax, min_vox, centers,
+                                   grid.size / settings.grid.voxel_frac)] if r]
         recs = [dataclasses.replace(r, rejected_for=r.rejected_for + ("colocated",))
                 if r.ok and labels[r.cluster].any()
                 and _colocated(hyps[r.index], r.takes, parts, labels, cur, centers, grid, settings) else r
@@ -145,7 +150,7 @@ def select_parts(hyps: list[Hypothesis], identity: list[np.ndarray], centers: li
             best_rej = sorted(recs, key=lambda r: -r.gain)[:3]  # evidence: why the search stopped
             decisions.append(dict(stop=True, best_rejected=[r.record() for r in best_rej]))
             break
-        r = max(acc, key=lambda r: r.gain)
+        r = _shortest_tied_slide(max(acc, key=lambda r: r.gain), acc, hyps, settings.accept.slide_tie)
         e, sw = hyps[r.index], r.takes
         used.add(r.index)
         k = _merge_target(parts, e, labels, centers, grid, settings)
@@ -162,10 +167,32 @@ def select_parts(hyps: list[Hypothesis], identity: list[np.ndarray], centers: li
     return Selection(tuple(parts), tuple(labels), decisions, tuple(cur))
 
 
+def _is_slide(T: np.ndarray) -> bool:
+    return bool(np.allclose(T[:3, :3], np.eye(3), atol=1e-9))
+
+
+def _jaccard(a: np.ndarray, b: np.ndarray) -> float:
+    return float((a & b).sum()) / max(float((a | b).sum()), 1.0)
+
+
+def _shortest_tied_slide(best: Verdict, acc: list[Verdict], hyps: list[Hypothesis], tie: float) -> Verdict:
+    """``best``, or, when it is a slide, the shortest slide of the same cluster at most half as long that
+    takes over mostly the same voxels (Jaccard >= 0.8) with a gain within ``tie`` of it. Two identical fronts side by side both
+    explain a pulled drawer: its own short pull and a long slide onto its neighbour's front tie, and the
+    pull is the part (a neighbour that moved the same way makes the long slide look a shade better)."""
+    if tie <= 0 or not _is_slide(hyps[best.index].T):
+        return best
+    tied = [q for q in acc if q.cluster == best.cluster and _is_slide(hyps[q.index].T)
+            and q.displacement <= 0.5 * best.displacement  # another motion, not a polish of the same one
+            and q.gain >= (1.0 - tie) * best.gain and _jaccard(q.takes, best.takes) >= 0.8]
+    return min(tied, key=lambda q: (q.displacement, -q.gain)) if tied else best
+
+
 def _verdict(e_i: int, e: Hypothesis, cur, labels, identity, covered: set[int], settings: InitSettings,
-             relax: float, min_vox: int) -> Verdict | None:
+             relax: float, min_vox: int, centers, diag: float) -> Verdict | None:
     """The acceptance record of hypothesis ``e`` against the current explanation (None when it takes
-    over too few voxels to be considered)."""
+    over too few voxels to be considered); ``centers[c]`` [n_c, 3] voxel centres, ``diag`` the object's
+    diagonal (the grid's voxel size over its fraction)."""
     a, sp = settings.accept, settings.split
     c = e.cluster
     sw = e.cost < cur[c] - 1e-9  # [n] voxels it would take over
@@ -179,8 +206,10 @@ def _verdict(e_i: int, e: Hypothesis, cur, labels, identity, covered: set[int], 
     g_min = sp.min_gain if split else a.min_gain
     why = tuple(w for w, bad in (("gain", gain / n_sw < g_min * relax), ("moved", moved < a.min_moved_frac * relax),
                                  ("coverage", len(new_cov) < a.min_coverage_frac * relax * n_sw)) if bad)
+    pts = centers[c][sw]  # [n_sw, 3]
+    disp = float(np.linalg.norm(pts @ e.T[:3, :3].T + e.T[:3, 3] - pts, axis=1).mean()) / max(diag, 1e-12)
     return Verdict(e_i, sw, new_cov, int(c), round(gain, 2), n_sw, round(gain / n_sw, 3), round(moved, 3),
-                   len(new_cov), e.source, why)
+                   len(new_cov), e.source, why, round(disp, 3))
 
 
 def _colocated(e: Hypothesis, sw: np.ndarray, parts: list[Part], labels, cur, centers, grid: VoxelGrid,

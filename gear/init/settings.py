@@ -137,6 +137,11 @@ class AcceptSettings:
     splits: < 0.01)."""
     min_part_voxels: int = 8
     """... and at least this many voxels."""
+    slide_tie: float = 0.1
+    """When the best candidate is a slide, the shortest slide of the same cluster, at most half as long,
+    that takes over mostly the same voxels with a gain within this fraction of the best's is chosen
+    instead (0 = off): two identical fronts side by side both explain a pulled drawer, by its own pull or
+    by a long slide onto the neighbour's front (gear.init.selection._shortest_tied_slide)."""
     merge_motion: float = 2.0
     """Two hypotheses are one part when their motions differ by under this many voxels ..."""
     merge_gap: float = 3.0
