@@ -156,3 +156,17 @@ def test_mass_settings_from_the_command_line():
     s = apply_overrides(ExportSettings(), parse_set(["export.mass.part_density=door_left:450,base:700",
                                                     "export.mass.total_mass=25"])["export"])
     assert s.mass.part_density == "door_left:450,base:700" and s.mass.total_mass == 25.0
+
+
+def test_an_overlap_qhull_returns_empty_is_no_overlap(monkeypatch):
+    """qhull can hand back an empty hull for a sliver overlap of two hulls (seen on a 64-hull export): the
+    overlap counts as none instead of failing the export."""
+    import trimesh as tm
+
+    from twin import convex
+
+    a, b = tm.creation.box((1.0, 1.0, 1.0)), tm.creation.box((1.0, 1.0, 1.0))
+    b.apply_translation([0.5, 0.0, 0.0])
+    assert convex.convex_intersection([convex.halfspaces(a), convex.halfspaces(b)]).volume == pytest.approx(0.5)
+    monkeypatch.setattr(convex.trimesh.convex, "convex_hull", lambda pts: tm.Trimesh())
+    assert convex.convex_intersection([convex.halfspaces(a), convex.halfspaces(b)]) is None

@@ -31,6 +31,8 @@ def convex_intersection(sets: list[np.ndarray], rel_min: float = 1e-6) -> trimes
         hull = trimesh.convex.convex_hull(pts)
     except Exception:  # noqa: BLE001 - qhull on a sliver: it holds no volume worth counting
         return None
+    if hull.extents is None or len(hull.faces) < 4:  # qhull gave back nothing solid (a sliver)
+        return None
     if r < rel_min * float(np.linalg.norm(hull.extents)) or not hull.volume > 0:
         return None
     return hull
