@@ -7,14 +7,20 @@ Strategies (``BuildSettings.retry``):
 - ``fewer_parts``: the reconstruction's next-best model, one movable part fewer (``--num-parts K-1``): the
   coarse init keeps its K-1 strongest parts, so a spurious part (a sliver, a part seen twice) goes.
 - ``budget``: twice the per-state fit and EM iterations (same schedule ratios).
+
+Only a failed reconstruction check starts a retry: failures in the export's own groups (``EXPORT_GROUPS``:
+collision offsets, masses, dynamics) come out the same from any reconstruction.
 """
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
 import shutil
 from dataclasses import dataclass
 from typing import Optional
+
+log = logging.getLogger(__name__)
 
 STRATEGIES = ("fewer_parts", "budget")
 """The strategies ``BuildSettings.retry`` may name."""
@@ -95,9 +101,18 @@ def retry_folder(root: str, k: int, strategy: str) -> str:
     return path
 
 
+EXPORT_GROUPS = ("interaction",)
+"""Check groups about what the export made of a reconstruction (collision offsets, masses, dynamics, handle
+reach): a new reconstruction does not change them, so failures there alone start no retry."""
+
+
 def plan(eff, first: Attempt) -> list[tuple[str, object]]:
     """(strategy, settings) of the retries that apply, in order, as far as the time cap allows (checked
-    again before each one starts: ``fits``)."""
+    again before each one starts: ``fits``). None when every failed check is an export one (EXPORT_GROUPS)."""
+    if all(c.group in EXPORT_GROUPS for c in first.report.failures):
+        log.info("no retry: only export checks failed (%s); another reconstruction would not change them",
+                 ", ".join(f"{c.group}:{c.name}" for c in first.report.failures))
+        return []
     out = []
     for st in eff.build.retry:
         e = strategy_settings(eff, st, first)

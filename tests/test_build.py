@@ -286,3 +286,26 @@ def test_a_failed_check_is_retried_and_the_verdict_stays_honest(built, tmp_path,
         assert not any(a["passed"] for a in info["attempts"]) and "kept first" in info["retry"]
     assert not [f for f in os.listdir(tmp_path / "o") if f.startswith(".attempt")]
     assert leftovers(str(tmp_path)) == []
+
+
+def test_failed_export_checks_alone_start_no_retry(built, tmp_path, monkeypatch):
+    """Collision offsets, masses and dynamics come out the same from any reconstruction: when only the
+    'interaction' rows fail, the build reports FAILED after one attempt."""
+    import gear_twin.build
+
+    scene, out, _ = built
+    monkeypatch.setattr(gear_twin.build, "reconstruct", _replay(os.path.join(out, "result")))
+    real = gear_twin.build.validate
+
+    def only_interaction_fails(*a, **k):
+        rep = real(*a, **k)
+        rows = tuple(c for c in rep.checks if c.passed or c.group == "interaction")
+        assert any(not c.passed for c in rows), "the test needs a failing interaction row"
+        return dataclasses.replace(rep, checks=rows)
+
+    monkeypatch.setattr(gear_twin.build, "validate", only_interaction_fails)
+    res = invoke(build_args(scene, str(tmp_path / "o"), "--set", "check.interaction.push_tol=0",
+                            "--set", "build.retry=fewer_parts,budget"))
+    info = json.load(open(tmp_path / "o" / "build.json"))
+    assert res.exit_code == 1, res.output
+    assert [a["strategy"] for a in info["attempts"]] == ["first"] and info["status"] == "failed"
