@@ -24,6 +24,7 @@ from gear_twin.batch_model import BatchOptions, Row
 from gear_twin.bench.options import SuiteOptions
 from gear_twin.bench.score import CLEAN, NOISY, score
 from gear_twin.bench.tables import suite_markdown, summary
+from gear_twin.retry import EXPORT_GROUPS
 
 
 @dataclass
@@ -88,6 +89,11 @@ def _row(ob: SuiteObject, r: Row, o: SuiteOptions) -> dict:
     else:
         row.update(success=False, parts_true=None, parts_found=len(row.get("types_found", [])) or None)
     row["agree"] = (row["check"] == "PASS") == bool(row["success"]) if row["parts_true"] is not None else None
+    # the verdict of the reconstruction rows alone (without the export's collision / mass / dynamics rows)
+    recon_failed = [f for f in build.get("failures", []) if f.split(":", 1)[0] not in EXPORT_GROUPS]
+    row["check_recon"] = "-" if row["check"] == "-" else ("FAIL" if recon_failed else "PASS")
+    row["agree_recon"] = ((row["check_recon"] == "PASS") == bool(row["success"])
+                          if row["parts_true"] is not None and row["check"] != "-" else None)
     return row
 
 

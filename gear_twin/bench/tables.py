@@ -51,8 +51,15 @@ def summary(rows: list[dict]) -> dict:
         "median_build_s_single": _median(secs(single)), "median_build_s_5plus": _median(secs(five)),
         "max_build_s": worst(r.get("wall_s") for r in rows),
         "check_agreement": 100.0 * sum(bool(r["agree"]) for r in agree) / len(agree) if agree else None,
+        "check_agreement_recon": _share([r.get("agree_recon") for r in scored]),
         "check_passed_wrong_count": wrong_count_passed,
     }
+
+
+def _share(flags: list) -> float | None:
+    """Percentage of True among the flags that are not None (None when there are none)."""
+    known = [bool(f) for f in flags if f is not None]
+    return 100.0 * sum(known) / len(known) if known else None
 
 
 def _f(x, d: int = 3) -> str:
@@ -88,6 +95,7 @@ def suite_markdown(rows: list[dict], s: dict, options) -> str:
          f"| median build, 1 part / 5+ parts | {_f(s['median_build_s_single'], 0)} s / {_f(s['median_build_s_5plus'], 0)} s |",
          f"| longest build | {_f(s['max_build_s'], 0)} s |",
          f"| check verdict agrees with success | {_f(s['check_agreement'], 1)} % |",
+         f"| ... its reconstruction rows alone (not 'interaction') | {_f(s.get('check_agreement_recon'), 1)} % |",
          f"| check passed a wrong part count | {', '.join(s['check_passed_wrong_count']) or 'never'} |", "",
          "| family | success |", "|---|--:|"]
     L += [f"| {f} | {v} |" for f, v in s["per_family"].items()]

@@ -1,0 +1,29 @@
+"""The suite's summary (gear_twin.bench.tables): success by the number of moving parts, how often the
+check agrees with success (whole verdict and reconstruction rows alone), never passing a wrong count."""
+from __future__ import annotations
+
+import pytest
+
+from gear_twin.bench.tables import summary
+
+
+def _row(name, family, true, found, success, check, check_recon, ang=0.01):
+    joint = {"status": "matched", "type": "revolute", "axis_ang": ang, "axis_pos": 0.001, "geo_dist": 0.01}
+    return {"name": name, "family": family, "parts_true": true, "parts_found": found, "success": success,
+            "check": check, "check_recon": check_recon, "agree": (check == "PASS") == success,
+            "agree_recon": (check_recon == "PASS") == success, "wall_s": 100.0 * true,
+            "metrics": {"joints": [joint] * found, "cd_m": {"mean": 0.5}}}
+
+
+def test_summary_counts_success_and_both_agreements():
+    rows = [_row("a", "lid", 1, 1, True, "FAIL", "PASS"),  # right; only export rows failed
+            _row("b", "lid", 1, 1, True, "PASS", "PASS"),
+            _row("c", "counter", 5, 4, False, "FAIL", "FAIL", ang=3.0),
+            _row("d", "drawer_stack", 3, 3, True, "FAIL", "PASS")]
+    s = summary(rows)
+    assert s["success_single"] == 100.0 and s["success_multi"] == 50.0 and s["n_3plus"] == 2
+    assert s["check_agreement"] == pytest.approx(50.0) and s["check_agreement_recon"] == pytest.approx(100.0)
+    assert s["check_passed_wrong_count"] == [] and s["per_family"]["lid"] == "2/2"
+    assert s["median_axis_ang"] == pytest.approx(0.01) and s["median_build_s_5plus"] == 500.0
+    rows.append(_row("e", "counter", 5, 6, False, "PASS", "PASS"))
+    assert summary(rows)["check_passed_wrong_count"] == ["e"]
