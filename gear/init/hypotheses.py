@@ -13,7 +13,7 @@ from gear.init import colour, planes, registration, scoring
 from gear.init.scoring import ClusterPoints, Hypothesis
 from gear.init.settings import CostSettings, InitSettings, SweepSettings
 from gear.init.voxels import VoxelGrid
-from gear.maths import joint_from_transform, rotation_about_line, rotation_angle
+from gear.maths import joint_from_transform, joint_transform, rotation_about_line, rotation_angle
 
 
 @dataclass(frozen=True)
@@ -163,17 +163,11 @@ def axis_slides(ctx: SearchContext, score, n: int) -> list[np.ndarray]:
     best = []
     for a in ctx.axes:
         for sign in (1.0, -1.0):
-            sc = np.array([score(_shift(sign * t * a)) for t in ts])  # [m]
+            sc = np.array([score(joint_transform("prismatic", a, a, sign * t)) for t in ts])  # [m]
             k = int(np.argmin(sc))
-            best.append((float(sc[k]), _shift(sign * ts[k] * a)))
+            best.append((float(sc[k]), joint_transform("prismatic", a, a, sign * ts[k])))
     best.sort(key=lambda x: x[0])
     return [T for _, T in best[:n]]
-
-
-def _shift(t: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, 3] = t
-    return T
 
 
 def _variants(ctx: SearchContext, m: Motion, score, pts: np.ndarray, raw: np.ndarray) -> list[Motion]:

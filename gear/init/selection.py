@@ -28,6 +28,7 @@ from gear.init.registration import transform_distance
 from gear.init.scoring import ClusterPoints, Hypothesis
 from gear.init.settings import InitSettings
 from gear.init.voxels import VoxelGrid
+from gear.maths import classify_motion
 
 log = logging.getLogger(__name__)
 
@@ -150,7 +151,7 @@ def select_parts(hyps: list[Hypothesis], identity: list[np.ndarray], centers: li
             best_rej = sorted(recs, key=lambda r: -r.gain)[:3]  # evidence: why the search stopped
             decisions.append(dict(stop=True, best_rejected=[r.record() for r in best_rej]))
             break
-        r = _shortest_tied_slide(max(acc, key=lambda r: r.gain), acc, hyps, settings.accept.slide_tie)
+        r = _shortest_tied_slide(max(acc, key=lambda r: r.gain), acc, hyps, settings)
         e, sw = hyps[r.index], r.takes
         used.add(r.index)
         k = _merge_target(parts, e, labels, centers, grid, settings)
@@ -167,22 +168,25 @@ def select_parts(hyps: list[Hypothesis], identity: list[np.ndarray], centers: li
     return Selection(tuple(parts), tuple(labels), decisions, tuple(cur))
 
 
-def _is_slide(T: np.ndarray) -> bool:
-    return bool(np.allclose(T[:3, :3], np.eye(3), atol=1e-9))
-
-
 def _jaccard(a: np.ndarray, b: np.ndarray) -> float:
     return float((a & b).sum()) / max(float((a | b).sum()), 1.0)
 
 
-def _shortest_tied_slide(best: Verdict, acc: list[Verdict], hyps: list[Hypothesis], tie: float) -> Verdict:
-    """``best``, or, when it is a slide, the shortest slide of the same cluster at most half as long that
-    takes over mostly the same voxels (Jaccard >= 0.8) with a gain within ``tie`` of it. Two identical fronts side by side both
-    explain a pulled drawer: its own short pull and a long slide onto its neighbour's front tie, and the
-    pull is the part (a neighbour that moved the same way makes the long slide look a shade better)."""
-    if tie <= 0 or not _is_slide(hyps[best.index].T):
+def _shortest_tied_slide(best: Verdict, acc: list[Verdict], hyps: list[Hypothesis],
+                         settings: InitSettings) -> Verdict:
+    """``best``, or, when it is a slide (``gear.maths.classify_motion``), the shortest slide of the same
+    cluster at most half as long that takes over mostly the same voxels (Jaccard >= 0.8) with a gain within
+    ``accept.slide_tie`` of it. Two identical fronts side by side both explain a pulled drawer: its own short
+    pull and a long slide onto its neighbour's front tie, and the pull is the part (a neighbour that moved
+    the same way makes the long slide look a shade better)."""
+    tie, below = settings.accept.slide_tie, np.radians(settings.prismatic_below_deg)
+
+    def slide(v: Verdict) -> bool:
+        return classify_motion(hyps[v.index].T, below) == "prismatic"
+
+    if tie <= 0 or not slide(best):
         return best
-    tied = [q for q in acc if q.cluster == best.cluster and _is_slide(hyps[q.index].T)
+    tied = [q for q in acc if q.cluster == best.cluster and slide(q)
             and q.displacement <= 0.5 * best.displacement  # another motion, not a polish of the same one
             and q.gain >= (1.0 - tie) * best.gain and _jaccard(q.takes, best.takes) >= 0.8]
     return min(tied, key=lambda q: (q.displacement, -q.gain)) if tied else best
