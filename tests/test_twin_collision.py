@@ -115,3 +115,26 @@ def test_default_collision_boxes_a_flat_l_and_decomposes_a_thick_one(tmp_path):
     paths = export(two_part_object(flat), str(tmp_path / "s"), ExportSettings())
     rec = paths.report.parts["arm"]
     assert rec.collision == "slabs" and rec.boxes >= 1 and _collisions(paths.urdf, "arm") == rec.hulls
+
+
+def test_hull_vertex_cap_with_fewer_faces_than_a_triangulated_hull():
+    """A hull with more vertices than the cap but fewer faces than 2V - 4 (qhull merged coplanar facets,
+    or an open fan) is still capped: the simplifier's target stays below its face count."""
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+    h = trimesh.convex.convex_hull(sphere.vertices)
+    few = trimesh.Trimesh(h.vertices, h.faces[: 2 * 40 - 10], process=False)  # 162 vertices, 70 faces
+    c = cap_hull_vertices(few, 40)
+    assert len(c.vertices) <= 40 and c.is_watertight and c.volume > 0
+
+
+def test_a_flat_hull_is_given_thickness():
+    """A flat set of hull points (a handle's front face) becomes a slab ``min_thickness`` thick; a solid
+    hull is left as it is."""
+    from twin.collision import thicken_flat
+
+    flat = trimesh.Trimesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.0]]), [[0, 1, 2], [1, 3, 2]])
+    slab = thicken_flat(flat, 0.01)
+    assert slab.is_watertight and np.ptp(slab.vertices[:, 2]) == pytest.approx(0.01)
+    assert slab.volume == pytest.approx(0.01, rel=1e-6)
+    box = trimesh.creation.box(extents=[1.0, 1.0, 0.5])
+    assert thicken_flat(box, 0.01) is box

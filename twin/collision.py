@@ -103,7 +103,8 @@ def part_collision(mesh: trimesh.Trimesh, settings: ExportSettings, name: str = 
         log.info("%s: %d hulls, the %d smallest merged into one", name, len(hulls), len(hulls) - cap + 1)
         rest = np.concatenate([np.asarray(h.vertices) for h in hulls[cap - 1:]])
         hulls = hulls[: cap - 1] + [convex_hull(_points_mesh(rest))]
-    capped = [cap_hull_vertices(h, settings.max_ch_vertex) for h in hulls]
+    thin = FLAT_SHARE * settings.slabs.plane_tol * float(np.linalg.norm(m.extents))
+    capped = [cap_hull_vertices(thicken_flat(h, thin), settings.max_ch_vertex) for h in hulls]
     return CollisionResult(tuple(capped), method, time.perf_counter() - t0, tuple(notes))
 
 
@@ -132,7 +133,7 @@ def _slab_collision(m: trimesh.Trimesh, settings: ExportSettings, name: str, han
     if not hulls:
         hulls = [convex_hull(m)]
         notes.append(f"{name}: no slab or piece found; the convex hull of the part")
-    capped = [cap_hull_vertices(h, settings.max_ch_vertex) for h in hulls]
+    capped = [cap_hull_vertices(thicken_flat(h, FLAT_SHARE * tol), settings.max_ch_vertex) for h in hulls]
     return CollisionResult(tuple(capped), "slabs", time.perf_counter() - t0, tuple(notes), tuple(info), len(boxes),
                            len(grip_hulls))
 
@@ -278,12 +279,36 @@ def convex_hull(mesh) -> trimesh.Trimesh:
     return hull_of(np.asarray(mesh.vertices))
 
 
+FLAT_SHARE = 0.25
+"""A hull thinner than this share of the slab tolerance (``slabs.plane_tol`` × the part's diagonal) is given
+that thickness (``thicken_flat``): enough for a simulator's qhull, too little to move the surface."""
+
+
+def thicken_flat(hull: trimesh.Trimesh, min_thickness: float) -> trimesh.Trimesh:
+    """The hull, or when it is flatter than ``min_thickness`` across its thinnest direction (a handle's
+    front face, a sliver of surface), the hull of its vertices moved ``min_thickness`` / 2 either way
+    along that direction: a simulator re-hulls the vertices and warns on (or rejects) a flat set."""
+    v = np.asarray(hull.vertices, np.float64)  # [V, 3]
+    if len(v) < 3:
+        return hull
+    _, _, vt = np.linalg.svd(v - v.mean(0), full_matrices=False)
+    n = vt[-1]  # [3] the thinnest direction
+    if float(np.ptp(v @ n)) >= min_thickness:
+        return hull
+    return hull_of(np.concatenate([v + 0.5 * min_thickness * n, v - 0.5 * min_thickness * n]))
+
+
 def cap_hull_vertices(hull: trimesh.Trimesh, max_vertices: int) -> trimesh.Trimesh:
     """The hull re-made from at most ``max_vertices`` of its vertices (decimate, then re-hull)."""
     if max_vertices <= 0 or len(hull.vertices) <= max_vertices:
         return hull
     target = max(4, 2 * max_vertices - 4)  # a closed triangulated hull has F = 2V - 4
     for _ in range(6):
+        # qhull merges coplanar facets, so a hull can have fewer faces than 2V - 4: the simplifier needs
+        # a target below the face count
+        target = min(target, len(hull.faces) - 1)
+        if target < 4:
+            break
         V, F = fast_simplification.simplify(np.asarray(hull.vertices), np.asarray(hull.faces), target_count=target)
         h = trimesh.convex.convex_hull(V)
         if len(h.vertices) <= max_vertices:
