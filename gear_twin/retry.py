@@ -1,7 +1,8 @@
 """A build that uses its own check: when the first asset fails, build again with the next strategy and keep
 the attempt the check likes best. The verdict stays honest: the asset kept is the first attempt that
-passes, else the one with the fewest failed checks (still marked FAILED), and build.json lists every
-attempt with its parts, verdict and time. Ground truth is never read.
+passes, else the one that reproduces the capture best, then with the fewest failed checks (``best``;
+still marked FAILED), and build.json lists every attempt with its parts, verdict and time. Ground truth
+is never read.
 
 Strategies (``BuildSettings.retry``):
 - ``fewer_parts``: the reconstruction's next-best model, one movable part fewer (``--num-parts K-1``): the
@@ -71,9 +72,14 @@ def expected_seconds(strategy: str, first: Attempt) -> float:
 
 
 def best(attempts: list[Attempt]) -> Attempt:
-    """The first attempt that passed, else the one with the fewest failed checks (the earliest on a tie)."""
+    """The first attempt that passed, else the one with the fewest failed ``observed`` checks (renders
+    against the capture), then the fewest failed checks, the earliest on a tie. A model that does not
+    reproduce the capture (a door merged into the carcass) is worse than one that does but whose parts
+    clash in the simulator, however many rows each fails."""
     passed = [a for a in attempts if a.report.passed]
-    return passed[0] if passed else min(attempts, key=lambda a: len(a.report.failures))
+    if passed:
+        return passed[0]
+    return min(attempts, key=lambda a: (sum(c.group == "observed" for c in a.report.failures), len(a.report.failures)))
 
 
 ASSET_ENTRIES = ("result", "check", "assets", "README.md", "export_report.json", "scene.xml")
