@@ -131,9 +131,15 @@ def box_between(lo, hi):
 
 def depth_views_of(meshes, cams):
     """Ray-cast z-depth [N, H, W] and alpha of the union of ``meshes`` from each camera."""
-    import open3d as o3d
-
     from gear.freespace import DepthViews
+
+    depth = depth_maps_of(meshes, cams)
+    return DepthViews.from_views(cams, depth, (depth > 0).astype(np.float32))
+
+
+def depth_maps_of(meshes, cams) -> np.ndarray:
+    """Ray-cast z-depth [N, H, W] (0 = background) of the union of ``meshes`` from each camera."""
+    import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
     for m in meshes:
@@ -146,5 +152,4 @@ def depth_views_of(meshes, cams):
         rays = np.concatenate([np.broadcast_to(cam.center, d_w.shape), d_w], -1).reshape(-1, 6).astype(np.float32)
         t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().reshape(cam.height, cam.width)
         depths.append(np.where(np.isfinite(t), t, 0.0).astype(np.float32))  # t along a z=1 ray is z-depth
-    depth = np.stack(depths)
-    return DepthViews.from_views(cams, depth, (depth > 0).astype(np.float32))
+    return np.stack(depths)

@@ -1,5 +1,5 @@
-"""Part meshes by TSDF fusion of per-part rendered depth (open3d UniformTSDFVolume; the scalable volume
-is broken in open3d 0.20).
+"""Part meshes by TSDF fusion of per-part rendered depth (our own dense volume in torch, with a
+free-space-first truncation that keeps thin panels thin; marching cubes from scikit-image).
 
 Each part is meshed once in the canonical frame, from the canonical cameras and from the other state's
 cameras carried back by the part's inverse motion (the part is rigid, so both camera sets see the same
@@ -30,6 +30,10 @@ class MeshSettings:
     """TSDF voxel edge relative to the object's bounding diagonal (the seed: 0.004 at unit scale)."""
     sdf_trunc_frac: float = 0.02
     """Truncation distance relative to the bounding diagonal (the seed: 0.02)."""
+    trunc_behind_voxels: float | None = 2.0
+    """How far behind its surface a view's write still counts at a voxel that some other view saw as free
+    space, in voxels (fuse_depth: views of a panel's far side otherwise thicken it by about truncation −
+    thickness on each face). None: the plain symmetric TSDF."""
     resolution_scale: float = 1.0
     """Part depth is rendered at this fraction of the capture resolution."""
     max_views: int = 0
@@ -75,38 +79,95 @@ class FusedMesh:
 
 
 def fuse_depth(depths: list[np.ndarray], colors: list[np.ndarray], cameras: list, bounds: np.ndarray,
-               voxel: float, sdf_trunc: float, max_voxels: int) -> FusedMesh | None:
+               voxel: float, sdf_trunc: float, max_voxels: int, trunc_behind: float | None = None) -> FusedMesh | None:
     """TSDF-fuse depth maps [H, W] (0 = empty) with colours [H, W, 3] seen by ``cameras`` (OpenCV c2w,
-    gear.io Camera) inside ``bounds`` [2, 3]. Returns None when nothing was fused."""
-    try:
-        import open3d as o3d  # slow: 1-2 s import, only the TSDF fusion needs it
-    except ImportError as e:
-        raise ImportError(f"TSDF part meshing needs open3d ({e}): pip install 'open3d==0.20.0' "
-                          "(or pip install -e . in the gear-twin checkout)") from e
+    gear.io Camera) inside ``bounds`` [2, 3], then extract the zero level (marching cubes). Returns None
+    when nothing was fused.
 
-    lo, hi = bounds[0] - 2 * sdf_trunc, bounds[1] + 2 * sdf_trunc
-    length = float((hi - lo).max())
-    res = int(np.ceil(length / voxel))
-    if res ** 3 > max_voxels:
-        res = int(max_voxels ** (1 / 3))
-        voxel = length / res
-    vol = o3d.pipelines.integration.UniformTSDFVolume(length, res, sdf_trunc,
-                                                      o3d.pipelines.integration.TSDFVolumeColorType.RGB8,
-                                                      lo.astype(np.float64).reshape(3, 1))
+    Each view writes min(sdf, ``sdf_trunc``) / ``sdf_trunc`` to the voxels in front of the depth it saw
+    and down to -1 behind it (sdf = observed depth - voxel depth). Where the writes from views that put a
+    voxel at most ``trunc_behind`` behind their surface average to "outside", the deeper writes are
+    dropped: they come from views of the far side of a panel thinner than the truncation, and averaging
+    them in moves the surface out by about truncation - thickness on both faces (measured: a 25 mm panel
+    fused 30 mm thick at a 44 mm truncation). Elsewhere every write counts, so the inside of a panel
+    stays inside. ``trunc_behind`` None (or >= ``sdf_trunc``) is the usual symmetric TSDF. Voxels no
+    view wrote are left out of the extraction.
+    """
+    from skimage.measure import marching_cubes  # only the extraction needs it
+
+    behind = float(sdf_trunc if trunc_behind is None else trunc_behind)
+    pad = 2 * sdf_trunc
+    lo, hi = bounds[0] - pad, bounds[1] + pad
+    shape = np.maximum(np.ceil((hi - lo) / voxel).astype(int), 2)
+    if int(np.prod(shape)) > max_voxels:
+        voxel = float(voxel * (np.prod(shape) / max_voxels) ** (1 / 3)) * 1.0001
+        shape = np.maximum(np.ceil((hi - lo) / voxel).astype(int), 2)
+    axes = [torch.arange(n, dtype=torch.float64) * voxel + float(o) for n, o in zip(shape, lo)]
+    centres = torch.stack(torch.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)  # [N, 3] voxel centres
+    n = len(centres)
+    tsdf = torch.zeros(n, dtype=torch.float32)       # sum of truncated distances / sdf_trunc
+    weight = torch.zeros(n, dtype=torch.float32)     # views that wrote each voxel
+    deep = torch.zeros(n, dtype=torch.float32)       # the same, from views that put it deeper than trunc_behind
+    deep_w = torch.zeros(n, dtype=torch.float32)
+    rgb = torch.zeros(n, 3, dtype=torch.float32)     # colour sums near the surface
+    rgb_w = torch.zeros(n, dtype=torch.float32)
     for d, c, cam in zip(depths, colors, cameras):
         if not (d > 0).any():
             continue
-        rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
-            o3d.geometry.Image(np.ascontiguousarray((np.clip(c, 0, 1) * 255).astype(np.uint8))),
-            o3d.geometry.Image(np.ascontiguousarray(d.astype(np.float32))),
-            depth_scale=1.0, depth_trunc=float(d.max()) * 1.01 + sdf_trunc, convert_rgb_to_intensity=False)
-        intr = o3d.camera.PinholeCameraIntrinsic(cam.width, cam.height, cam.fx, cam.fy, cam.cx - 0.5, cam.cy - 0.5)
-        vol.integrate(rgbd, intr, cam.w2c)
-    m = vol.extract_triangle_mesh()
-    if len(m.triangles) == 0:
+        w2c = torch.from_numpy(cam.w2c)
+        dimg = torch.from_numpy(np.ascontiguousarray(d, dtype=np.float32)).reshape(-1)     # [H*W]
+        cimg = torch.from_numpy(np.ascontiguousarray(np.clip(c, 0, 1), dtype=np.float32)).reshape(-1, 3)
+        for s in range(0, n, 1 << 21):
+            p = centres[s:s + (1 << 21)] @ w2c[:3, :3].T + w2c[:3, 3]                      # [M, 3] camera frame
+            z = p[:, 2]
+            zs = z.clamp_min(1e-9)
+            u = torch.floor(p[:, 0] / zs * cam.fx + cam.cx)
+            v = torch.floor(p[:, 1] / zs * cam.fy + cam.cy)
+            ok = (z > 0) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
+            idx = torch.where(ok, v * cam.width + u, torch.zeros_like(u)).long()
+            obs = dimg[idx]
+            sdf = (obs.double() - z).float()
+            ok &= (obs > 0) & (sdf >= -sdf_trunc)
+            nearf = (ok & (sdf >= -behind)).float()
+            deepf = ok.float() - nearf
+            val = (sdf / sdf_trunc).clamp_max(1.0)
+            tsdf[s:s + len(p)] += nearf * val
+            weight[s:s + len(p)] += nearf
+            deep[s:s + len(p)] += deepf * val
+            deep_w[s:s + len(p)] += deepf
+            okf = ok.float()
+            near = okf * (sdf < sdf_trunc).float()
+            rgb[s:s + len(p)] += near[:, None] * cimg[idx]
+            rgb_w[s:s + len(p)] += near
+    seen = (weight + deep_w) > 0
+    if not seen.any():
         return None
-    return FusedMesh(np.asarray(m.vertices).copy(), np.asarray(m.triangles).astype(np.int64),
-                     np.asarray(m.vertex_colors).copy(), voxel)
+    # outside by the views that saw it near their surface: the deep writes are far-side views pushing
+    # through a thin panel
+    near_value = tsdf / weight.clamp_min(1.0)
+    value = torch.where((weight > 0) & (near_value > 0), near_value, (tsdf + deep) / (weight + deep_w).clamp_min(1.0))
+    grid = torch.where(seen, value, torch.ones_like(tsdf)).reshape(*shape).numpy()
+    mask = seen.reshape(*shape).numpy()
+    if not (grid[mask] < 0).any() or not (grid[mask] > 0).any():
+        return None
+    verts, faces, _, _ = marching_cubes(grid, level=0.0, spacing=(voxel,) * 3, mask=mask,
+                                        gradient_direction="descent", allow_degenerate=False)
+    # a cube with any corner no view wrote carries no surface (skimage's mask does not drop those cubes)
+    full = np.zeros(tuple(shape - 1), bool)
+    full[...] = mask[:-1, :-1, :-1]
+    for di in ((1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (1, 0, 1), (0, 1, 1), (1, 1, 1)):
+        full &= mask[di[0]:shape[0] - 1 + di[0], di[1]:shape[1] - 1 + di[1], di[2]:shape[2] - 1 + di[2]]
+    cube = np.clip(np.floor(verts[faces].mean(1) / voxel).astype(int), 0, shape - 2)      # [F, 3]
+    faces = faces[full[cube[:, 0], cube[:, 1], cube[:, 2]]]
+    if len(faces) == 0:
+        return None
+    used, faces = np.unique(faces, return_inverse=True)
+    verts, faces = verts[used], faces.reshape(-1, 3)
+    ijk = np.clip(np.rint(verts / voxel).astype(int), 0, shape - 1)
+    flat = torch.from_numpy(np.ravel_multi_index(ijk.T, shape))
+    cw = rgb_w[flat]
+    cols = torch.where(cw[:, None] > 0, rgb[flat] / cw.clamp_min(1.0)[:, None], torch.full((len(flat), 3), 0.5))
+    return FusedMesh(verts.astype(np.float64) + lo, faces.astype(np.int64), cols.numpy().astype(np.float64), voxel)
 
 
 def largest_component(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
@@ -158,7 +219,9 @@ def part_meshes(surfels: Surfels, labels: np.ndarray, transforms: np.ndarray, ca
         cams = list(cams_canonical) + [moved_camera(c, transforms[k]) for c in cams_other]
         depths, colors = render_part_views(part, cams, s.min_alpha)
         bounds = np.stack([means[sel].min(0), means[sel].max(0)])
-        fused = fuse_depth(depths, colors, cams, bounds, s.voxel_frac * scale, s.sdf_trunc_frac * scale, s.max_voxels)
+        behind = None if s.trunc_behind_voxels is None else s.trunc_behind_voxels * s.voxel_frac * scale
+        fused = fuse_depth(depths, colors, cams, bounds, s.voxel_frac * scale, s.sdf_trunc_frac * scale, s.max_voxels,
+                           behind)
         if fused is None:
             notes.append(f"part {k}: TSDF fusion produced no surface")
             continue
