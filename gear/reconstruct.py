@@ -244,12 +244,19 @@ def complete_stage(scene, g: list, init, jt: Joints, fused: dict, scale: float, 
     return fused, out
 
 
-def handles_stage(jt: Joints, ms: Meshes, canonical: str, scale: float, s: HandleSettings):
-    """Closed state and handle of every movable part from its meshes (gear.mesh.handles). Returns (joints
-    with ``closed_state``, HandleResults in the canonical frame, evidence); nothing when disabled."""
+def handles_stage(jt: Joints, ms: Meshes, canonical: str, scale: float, s: HandleSettings, surfels=None):
+    """Closed state and handle of every movable part from its meshes and its canonical ``surfels``
+    (gear.mesh.handles). Returns (joints with ``closed_state``, HandleResults in the canonical frame,
+    evidence); nothing when disabled."""
     if not s.enabled:
         return list(jt.joints), (), {}
-    return find_handles(jt.joints, ms.meshes, canonical, scale, s)
+    evidence = None
+    if surfels is not None and s.surfel_evidence:
+        means = surfels.means.detach().double().numpy()  # [N, 3]
+        sc = surfels.scales.detach().double().numpy()  # [N, 2] tangent extents
+        weight = np.pi * sc[:, 0] * sc[:, 1] * surfels.opacities.detach().double().numpy().reshape(-1)  # [N]
+        evidence = {j.part: (means[jt.labels == j.part], weight[jt.labels == j.part]) for j in jt.joints}
+    return find_handles(jt.joints, ms.meshes, canonical, scale, s, evidence)
 
 
 def check_motion(init, num_parts: int | None) -> None:
@@ -291,7 +298,8 @@ def reconstruct(scene, settings: PipelineSettings, num_parts: int | None = None,
     degraded += ms.notes
     canonical = scene.states[init.canonical].name
     with timer("handles"):
-        joints, handles, grasp = handles_stage(jt, ms, canonical, prep.scale, settings.mesh.handles)
+        joints, handles, grasp = handles_stage(jt, ms, canonical, prep.scale, settings.mesh.handles,
+                                               g[init.canonical])
     evidence = dict(jt.evidence, mesh_completion=ms.completion) if ms.completion else dict(jt.evidence)
     if grasp:
         evidence["handles"] = grasp

@@ -99,3 +99,24 @@ def test_settings_nest_under_mesh():
 
     s = apply_overrides(MeshSettings(), parse_set(["mesh.handles.high_frac=0.02"])["mesh"])
     assert s.handles.high_frac == 0.02 and s.handles.link_frac == MeshSettings().handles.link_frac
+
+
+def test_a_bar_that_fused_away_is_found_from_its_surfels():
+    """A thin bar the reconstruction rendered half-transparent leaves no bump on the fused door, but its
+    surfels stand in front of the face: with them the handle is found on the bar; without, the far edge."""
+    obj = procedural.make("cabinet_door", seed=0)
+    joints, meshes, diag = _as_result(obj, "start")
+    def panel_of(m):  # the door without its bar and posts (vertices merged so the solids come apart)
+        return max(trimesh.Trimesh(m.vertices, m.faces).split(only_watertight=False), key=lambda p: p.area)
+
+    flat = {k: (panel_of(m) if k[0] == 1 else m) for k, m in meshes.items()}
+    panel = flat[(1, "start")]
+    bar = obj.posed_meshes("start")[1]
+    pts = bar.sample(6000, seed=1)
+    pts = pts[np.linalg.norm(panel.nearest.on_surface(pts)[1][:, None], axis=1) > 0.01]  # off the panel
+    surfels = {1: (pts, np.full(len(pts), 0.3 * bar.area / 6000))}  # opacity 0.3
+    _, (h,), _ = find_handles(joints, flat, "start", diag)
+    assert h.source == "far_edge"
+    _, (h,), _ = find_handles(joints, flat, "start", diag, surfels=surfels)
+    assert h.source == "protrusion"
+    assert np.linalg.norm(np.subtract(h.position, _true_position(obj, 1, "start"))) < 0.01

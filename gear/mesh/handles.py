@@ -13,7 +13,7 @@ Handle, on the part's mesh in its closed state:
 2. the outer face: the highest (along n) flat level that holds a large share of the faces facing that
    way, as far as its largest connected piece reaches; the part's other free sides (no static body in
    front, e.g. a chest lid's front skirt) are searched next, larger first, when they are real faces;
-3. protrusions: vertices in front of the face that stand off it by more than ``high_frac`` and less
+3. protrusions: vertices (and the part's surfels, ``surfel_evidence``) in front of the face that stand off it by more than ``high_frac`` and less
    than ``max_frac`` of the part size, linked when closer than ``link_frac`` (a bar whose middle the
    fusion flattened stays one piece); the cluster with the largest area is the handle. Its top (above
    ``top_frac`` of its height) gives the in-face centre, ``axis`` (the bar's thin in-face direction),
@@ -80,6 +80,10 @@ class HandleSettings:
     vertices lies in front of it, within its outline."""
     pinch_radius_frac: float = 0.05
     """A 'far_edge' grasp's width is the part's thickness within this fraction of the part size of it."""
+    surfel_evidence: bool = True
+    """The part's surfels (each weighing its disc area × opacity) count beside the mesh vertices when
+    looking for a protrusion: a thin bar that the reconstruction renders half-transparent fuses away (the
+    fused surface keeps what the views agree on), but its surfels stay in front of the face."""
 
 
 @dataclass(frozen=True)
@@ -193,7 +197,8 @@ def _largest_piece(mesh: trimesh.Trimesh, keep: np.ndarray, area: np.ndarray) ->
 def _top_level(h: np.ndarray, area: np.ndarray, bin_: float, share: float) -> float:
     """The height of the highest histogram peak of ``h`` [F] (area-weighted by ``area`` [F]) holding at least
     ``share`` of the largest peak: the outermost face, not a small protrusion's."""
-    counts, edges = np.histogram(h, bins=max(1, int(np.ceil((h.max() - h.min()) / bin_)) + 1), weights=area)
+    counts, edges = np.histogram(h, bins=max(3, int(np.ceil((h.max() - h.min()) / bin_)) + 1), weights=area)  # the
+    # smoothing below needs 3 bins (a perfectly flat face fits in one)
     smooth = np.convolve(counts, [1, 2, 1], mode="same")  # [B] fusion noise spreads a plane over bins
     k = int(np.flatnonzero(smooth >= share * smooth.max()).max())
     centre = 0.5 * (edges[k] + edges[k + 1])
@@ -214,11 +219,22 @@ def _in_face_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, np.cross(n, u)
 
 
-def protrusion(mesh: trimesh.Trimesh, face: OuterFace, s: HandleSettings = HandleSettings()) -> np.ndarray | None:
-    """Vertex indices [M] of the largest protrusion off ``face``, or None when nothing stands off it enough."""
+def evidence_points(mesh: trimesh.Trimesh, extra: tuple | None) -> tuple[np.ndarray, np.ndarray]:
+    """(points [V + P, 3], area [V + P]): the mesh vertices with their share of the surface, then the
+    ``extra`` (points [P, 3], area [P]) when given (the part's surfels)."""
+    v, area = np.asarray(mesh.vertices, np.float64), _vertex_area(mesh)
+    if extra is None or len(extra[0]) == 0:
+        return v, area
+    return np.concatenate([v, np.asarray(extra[0], np.float64)]), np.concatenate([area, np.asarray(extra[1], np.float64)])
+
+
+def protrusion(mesh: trimesh.Trimesh, face: OuterFace, s: HandleSettings = HandleSettings(),
+               extra: tuple | None = None) -> np.ndarray | None:
+    """Indices [M] into ``evidence_points(mesh, extra)`` of the largest protrusion off ``face``, or None
+    when nothing stands off it enough."""
     if len(face.points) < 3:
         return None
-    v = np.asarray(mesh.vertices, np.float64)  # [V, 3]
+    v, v_area = evidence_points(mesh, extra)  # [V, 3], [V]
     dh = v @ face.normal - face.level  # [V] height above the face
     basis = np.stack(_in_face_basis(face.normal), 1)  # [3, 2]
     lo, hi = np.quantile(face.points @ basis, [0.001, 0.999], axis=0)  # [2] each: the face's extent
@@ -232,7 +248,7 @@ def protrusion(mesh: trimesh.Trimesh, face: OuterFace, s: HandleSettings = Handl
     pairs = cKDTree(v[idx]).query_pairs(s.link_frac * face.size, output_type="ndarray")  # [E, 2]
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(idx), len(idx)))
     _, lab = connected_components(graph, directed=False)  # [C]
-    comp_area = np.bincount(lab, weights=_vertex_area(mesh)[idx])  # [K] area per protrusion
+    comp_area = np.bincount(lab, weights=v_area[idx])  # [K] area per protrusion
     best = int(np.argmax(comp_area))
     if comp_area[best] < (s.min_area_frac * face.size) ** 2:
         return None
@@ -337,20 +353,21 @@ def candidate_faces(mesh: trimesh.Trimesh, joint: JointResult, n0: np.ndarray, s
 
 
 def part_handle(mesh: trimesh.Trimesh, joint: JointResult, closed: str, static: np.ndarray,
-                s: HandleSettings = HandleSettings()):
+                s: HandleSettings = HandleSettings(), extra: tuple | None = None):
     """(grasp frame dict in the closed state's world frame or None, evidence) of one part whose mesh ``mesh`` is
     in state ``closed``, next to the static body's vertices ``static`` [S, 3]; the joint's axis line is the
-    same in both states (its own motion keeps it)."""
+    same in both states (its own motion keeps it). ``extra`` (points [P, 3] in the same state, area [P])
+    joins the protrusion search."""
     other = [k for k in joint.state_values if k != closed]
     opening = joint.state_values[other[0]] - joint.state_values[closed] if other else 1.0
     n0 = outward_direction(mesh.vertices, joint.type, joint.axis, joint.origin, opening or 1.0)
     faces = candidate_faces(mesh, joint, n0, static, s)
     if len(faces[0].points) < 3:
         return None, {"source": None, "note": "no outer face found"}
-    found = next(((f, i) for f in faces if (i := protrusion(mesh, f, s)) is not None), None)
+    found = next(((f, i) for f in faces if (i := protrusion(mesh, f, s, extra)) is not None), None)
     if found is not None:
         face, idx = found
-        frame = protrusion_handle(np.asarray(mesh.vertices, np.float64)[idx], face, s)
+        frame = protrusion_handle(evidence_points(mesh, extra)[0][idx], face, s)
     else:  # a drawer's front is its outer face; a sliding panel's is its largest free side
         face, idx = (faces[0] if joint.type == "revolute" else max(faces, key=lambda f: f.area)), None
         frame = far_edge_handle(mesh, face, joint.type, joint.axis, joint.origin, s)
@@ -368,9 +385,12 @@ def _moved(frame: dict, T: np.ndarray) -> dict:
     return out
 
 
-def find_handles(joints, meshes: dict, canonical: str, scale: float, s: HandleSettings = HandleSettings()):
+def find_handles(joints, meshes: dict, canonical: str, scale: float, s: HandleSettings = HandleSettings(),
+                 surfels: dict | None = None):
     """Closed state and handle of every joint's part. ``meshes`` {(part, state): trimesh} (part 0 the
-    static body); handles are returned in the ``canonical`` state's world frame.
+    static body); ``surfels`` {part: (centres [P, 3] in the canonical state, area × opacity [P])} join the
+    protrusion search when ``s.surfel_evidence``; handles are returned in the ``canonical`` state's world
+    frame.
 
     Returns (joints with ``closed_state`` set, HandleResults, evidence {part name: record})."""
     static = np.asarray(meshes[(0, canonical)].vertices, np.float64) if (0, canonical) in meshes else None
@@ -382,7 +402,11 @@ def find_handles(joints, meshes: dict, canonical: str, scale: float, s: HandleSe
             continue
         closed, scores = closed_state(states, static, scale, s)
         out_joints.append(dataclasses.replace(j, closed_state=closed))
-        frame, rec = part_handle(states[closed], j, closed, static, s)
+        extra = (surfels or {}).get(j.part) if s.surfel_evidence else None
+        if extra is not None and closed != canonical:
+            T = np.asarray(j.transform, np.float64)  # canonical -> the other state
+            extra = (np.asarray(extra[0], np.float64) @ T[:3, :3].T + T[:3, 3], extra[1])
+        frame, rec = part_handle(states[closed], j, closed, static, s, extra)
         evidence[f"dynamic_{j.part}"] = {"closed_state": closed, "closed_scores": scores, **rec}
         if frame is None:
             continue
