@@ -15,8 +15,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 import trimesh
+from skimage.measure import marching_cubes
 
-from gear.mesh.handles import HandleSettings
+from gear.mesh.handle_settings import HandleSettings
 from gear.render import Surfels, render
 
 log = logging.getLogger(__name__)
@@ -93,8 +94,6 @@ def fuse_depth(depths: list[np.ndarray], colors: list[np.ndarray], cameras: list
     stays inside. ``trunc_behind`` None (or >= ``sdf_trunc``) is the usual symmetric TSDF. Voxels no
     view wrote are left out of the extraction.
     """
-    from skimage.measure import marching_cubes  # only the extraction needs it
-
     behind = float(sdf_trunc if trunc_behind is None else trunc_behind)
     pad = 2 * sdf_trunc
     lo, hi = bounds[0] - pad, bounds[1] + pad
