@@ -138,3 +138,12 @@ def test_a_flat_hull_is_given_thickness():
     assert slab.volume == pytest.approx(0.01, rel=1e-6)
     box = trimesh.creation.box(extents=[1.0, 1.0, 0.5])
     assert thicken_flat(box, 0.01) is box
+
+
+def test_a_sliver_hull_is_given_thickness_both_ways():
+    """Collinear hull points (a sliver) are thickened across both thin directions, so qhull takes them."""
+    from twin.collision import thicken_flat
+
+    line = trimesh.Trimesh(np.array([[0, 0, 0], [1, 0, 0], [0.5, 0, 0]]), [[0, 1, 2]], process=False)
+    slab = thicken_flat(line, 0.01)
+    assert slab.is_watertight and slab.volume == pytest.approx(1e-4, rel=1e-6)

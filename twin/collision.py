@@ -291,11 +291,13 @@ def thicken_flat(hull: trimesh.Trimesh, min_thickness: float) -> trimesh.Trimesh
     v = np.asarray(hull.vertices, np.float64)  # [V, 3]
     if len(v) < 3:
         return hull
-    _, _, vt = np.linalg.svd(v - v.mean(0), full_matrices=False)
-    n = vt[-1]  # [3] the thinnest direction
-    if float(np.ptp(v @ n)) >= min_thickness:
+    _, _, vt = np.linalg.svd(v - v.mean(0), full_matrices=False)  # [3, 3] rows: widest to thinnest direction
+    thin = [d for d in vt[1:] if float(np.ptp(v @ d)) < min_thickness]  # a sliver is thin two ways
+    if not thin:
         return hull
-    return hull_of(np.concatenate([v + 0.5 * min_thickness * n, v - 0.5 * min_thickness * n]))
+    for d in thin:
+        v = np.concatenate([v + 0.5 * min_thickness * d, v - 0.5 * min_thickness * d])
+    return hull_of(v)
 
 
 def cap_hull_vertices(hull: trimesh.Trimesh, max_vertices: int) -> trimesh.Trimesh:

@@ -13,8 +13,8 @@ Handle, on the part's mesh in its closed state:
 2. the outer face: the highest (along n) flat level that holds a large share of the faces facing that
    way, as far as its largest connected piece reaches; the part's other free sides (no static body in
    front, e.g. a chest lid's front skirt) are searched next, larger first, when they are real faces;
-3. protrusions: vertices (and the part's surfels, ``surfel_evidence``) in front of the face that stand off it by more than ``high_frac`` and less
-   than ``max_frac`` of the part size, linked when closer than ``link_frac`` (a bar whose middle the
+3. protrusions: vertices (and the part's surfels, ``surfel_evidence``) in front of the face that stand
+   off it by more than ``high_frac`` and less than ``max_frac`` of the part size, linked when closer than ``link_frac`` (a bar whose middle the
    fusion flattened stays one piece); the cluster with the largest area is the handle. Its top (above
    ``top_frac`` of its height) gives the in-face centre, ``axis`` (the bar's thin in-face direction),
    ``width`` (the thickness there) and ``length`` (the long extent); ``standoff`` is its height above

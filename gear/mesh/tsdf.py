@@ -32,9 +32,10 @@ class MeshSettings:
     sdf_trunc_frac: float = 0.02
     """Truncation distance relative to the bounding diagonal (the seed: 0.02)."""
     trunc_behind_voxels: float | None = 2.0
-    """How far behind its surface a view's write still counts at a voxel that some other view saw as free
-    space, in voxels (fuse_depth: views of a panel's far side otherwise thicken it by about truncation −
-    thickness on each face). None: the plain symmetric TSDF."""
+    """Writes from at most this many voxels behind a view's surface decide first: where they average to
+    outside, deeper writes are dropped (fuse_depth: views of a panel's far side otherwise thicken a panel
+    thinner than the truncation by about truncation − thickness on each face). None: the plain symmetric
+    TSDF."""
     resolution_scale: float = 1.0
     """Part depth is rendered at this fraction of the capture resolution."""
     max_views: int = 0
@@ -104,9 +105,9 @@ def fuse_depth(depths: list[np.ndarray], colors: list[np.ndarray], cameras: list
     axes = [torch.arange(n, dtype=torch.float64) * voxel + float(o) for n, o in zip(shape, lo)]
     centres = torch.stack(torch.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)  # [N, 3] voxel centres
     n = len(centres)
-    tsdf = torch.zeros(n, dtype=torch.float32)       # sum of truncated distances / sdf_trunc
-    weight = torch.zeros(n, dtype=torch.float32)     # views that wrote each voxel
-    deep = torch.zeros(n, dtype=torch.float32)       # the same, from views that put it deeper than trunc_behind
+    tsdf = torch.zeros(n, dtype=torch.float32)       # sum of truncated distances / sdf_trunc, views that put
+    weight = torch.zeros(n, dtype=torch.float32)     # the voxel in front of or within trunc_behind of their surface
+    deep = torch.zeros(n, dtype=torch.float32)       # the same from views that put it deeper behind
     deep_w = torch.zeros(n, dtype=torch.float32)
     rgb = torch.zeros(n, 3, dtype=torch.float32)     # colour sums near the surface
     rgb_w = torch.zeros(n, dtype=torch.float32)
