@@ -107,7 +107,6 @@ class Verdict:
                     rejected_for=list(self.rejected_for), displacement=self.displacement)
 
 
-
 @dataclass(frozen=True)
 class Selection:
     """The chosen parts and what they leave of every cluster."""
@@ -138,10 +137,11 @@ def select_parts(hyps: list[Hypothesis], identity: list[np.ndarray], centers: li
     min_vox = max(a.min_part_voxels, int(a.min_part_frac * relax * total))
     decisions: list[dict] = []
     used: set[int] = set()
+    diag = grid.size / settings.grid.voxel_frac  # the object's diagonal
     while max_parts is None or len(parts) < max_parts:
         recs = [r for e_i, e in enumerate(hyps) if e_i not in used
                 for r in [_verdict(e_i, e, cur, labels, identity, covered, settings, relax, min_vox, centers,
-                                   grid.size / settings.grid.voxel_frac)] if r]
+                                   diag)] if r]
         recs = [dataclasses.replace(r, rejected_for=r.rejected_for + ("colocated",))
                 if r.ok and labels[r.cluster].any()
                 and _colocated(hyps[r.index], r.takes, parts, labels, cur, centers, grid, settings) else r

@@ -187,13 +187,12 @@ def evidence_points(mesh: trimesh.Trimesh, extra: tuple | None) -> tuple[np.ndar
     return np.concatenate([v, np.asarray(extra[0], np.float64)]), np.concatenate([area, np.asarray(extra[1], np.float64)])
 
 
-def protrusion(mesh: trimesh.Trimesh, face: OuterFace, s: HandleSettings = HandleSettings(),
-               extra: tuple | None = None) -> np.ndarray | None:
-    """Indices [M] into ``evidence_points(mesh, extra)`` of the largest protrusion off ``face``, or None
-    when nothing stands off it enough."""
+def protrusion(v: np.ndarray, v_area: np.ndarray, face: OuterFace,
+               s: HandleSettings = HandleSettings()) -> np.ndarray | None:
+    """Indices [M] into the points ``v`` [V, 3] (each standing for ``v_area`` [V] of surface:
+    ``evidence_points``) of the largest protrusion off ``face``, or None when nothing stands off it enough."""
     if len(face.points) < 3:
         return None
-    v, v_area = evidence_points(mesh, extra)  # [V, 3], [V]
     dh = v @ face.normal - face.level  # [V] height above the face
     basis = np.stack(_in_face_basis(face.normal), 1)  # [3, 2]
     lo, hi = np.quantile(face.points @ basis, [0.001, 0.999], axis=0)  # [2] each: the face's extent
@@ -323,10 +322,11 @@ def part_handle(mesh: trimesh.Trimesh, joint: JointResult, closed: str, static: 
     faces = candidate_faces(mesh, joint, n0, static, s)
     if len(faces[0].points) < 3:
         return None, {"source": None, "note": "no outer face found"}
-    found = next(((f, i) for f in faces if (i := protrusion(mesh, f, s, extra)) is not None), None)
+    pts, area = evidence_points(mesh, extra)  # [V (+ P), 3], [V (+ P)]
+    found = next(((f, i) for f in faces if (i := protrusion(pts, area, f, s)) is not None), None)
     if found is not None:
         face, idx = found
-        frame = protrusion_handle(evidence_points(mesh, extra)[0][idx], face, s)
+        frame = protrusion_handle(pts[idx], face, s)
     else:  # a drawer's front is its outer face; a sliding panel's is its largest free side
         face, idx = (faces[0] if joint.type == "revolute" else max(faces, key=lambda f: f.area)), None
         frame = far_edge_handle(mesh, face, joint.type, joint.axis, joint.origin, s)

@@ -128,17 +128,16 @@ def fuse_depth(depths: list[np.ndarray], colors: list[np.ndarray], cameras: list
             obs = dimg[idx]
             sdf = (obs.double() - z).float()
             ok &= (obs > 0) & (sdf >= -sdf_trunc)
-            nearf = (ok & (sdf >= -behind)).float()
-            deepf = ok.float() - nearf
-            val = (sdf / sdf_trunc).clamp_max(1.0)
-            tsdf[s:s + len(p)] += nearf * val
-            weight[s:s + len(p)] += nearf
-            deep[s:s + len(p)] += deepf * val
-            deep_w[s:s + len(p)] += deepf
             okf = ok.float()
-            near = okf * (sdf < sdf_trunc).float()
-            rgb[s:s + len(p)] += near[:, None] * cimg[idx]
-            rgb_w[s:s + len(p)] += near
+            band = (ok & (sdf >= -behind)).float()  # within trunc_behind of the surface, or in front
+            val = (sdf / sdf_trunc).clamp_max(1.0)
+            tsdf[s:s + len(p)] += band * val
+            weight[s:s + len(p)] += band
+            deep[s:s + len(p)] += (okf - band) * val
+            deep_w[s:s + len(p)] += okf - band
+            surf = okf * (sdf < sdf_trunc).float()  # near the surface: carries its colour
+            rgb[s:s + len(p)] += surf[:, None] * cimg[idx]
+            rgb_w[s:s + len(p)] += surf
     seen = (weight + deep_w) > 0
     if not seen.any():
         return None

@@ -37,7 +37,6 @@ def summary(rows: list[dict]) -> dict:
     many = [r for r in scored if r["parts_true"] >= 3]
     five = [r for r in scored if r["parts_true"] >= 5]
     fams = sorted({r["family"] for r in rows})
-    agree = [r for r in scored if r.get("agree") is not None]
     wrong_count_passed = [r["name"] for r in scored if r["check"] == "PASS" and r["parts_found"] != r["parts_true"]]
     angs = [joint_worst(r)["axis_ang"] for r in scored]
     secs = lambda rs: [r.get("wall_s") for r in rs]  # noqa: E731
@@ -50,7 +49,7 @@ def summary(rows: list[dict]) -> dict:
         "median_cd_m": _median((r.get("metrics") or {}).get("cd_m", {}).get("mean") for r in scored),
         "median_build_s_single": _median(secs(single)), "median_build_s_5plus": _median(secs(five)),
         "max_build_s": worst(r.get("wall_s") for r in rows),
-        "check_agreement": 100.0 * sum(bool(r["agree"]) for r in agree) / len(agree) if agree else None,
+        "check_agreement": _share([r.get("agree") for r in scored]),
         "check_agreement_recon": _share([r.get("agree_recon") for r in scored]),
         "check_passed_wrong_count": wrong_count_passed,
     }
