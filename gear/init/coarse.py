@@ -15,6 +15,7 @@ scoring -> hypotheses -> selection -> coarse.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass, field
 
@@ -22,7 +23,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from gear.init import colour, registration, scoring, voxels
+from gear.init import colour, panels, registration, scoring, voxels
 from gear.init import hypotheses as hyp
 from gear.init.clusters import components
 from gear.init.scoring import ClusterPoints
@@ -38,7 +39,8 @@ class CoarseInit:
     """Initial part masks and motions on the canonical state."""
 
     canonical: int
-    """Index (0 = 'start', 1 = 'end') of the canonical state: the one with more dynamic voxels."""
+    """Index (0 = 'start', 1 = 'end') of the canonical state: the one with more dynamic voxels, unless no
+    motion explains those (then the other; ``evidence['canonical_switched']``)."""
     labels: np.ndarray = field(repr=False)
     """[N_c] int64 per canonical input point: 0 static, 1..K movable part."""
     transforms: np.ndarray = field(repr=False)
@@ -168,13 +170,35 @@ def coarse_init(points0, points1, num_parts: int | None = None, settings: InitSe
     occ = [voxels.occupancy(grid, c.points) for c in clouds]
     static, dyn0, dyn1 = voxels.dynamic_sets(occ[0], occ[1], s.grid.dilation)
     dyn = [dyn0, dyn1]
+    nrm = [_normals(c, 2.0 * v) for c in clouds]
     canon = 0 if dyn0.sum() >= dyn1.sum() else 1
+    out = _solve(canon, clouds, nrm, grid, occ, dyn, [views0, views1], b, num_parts, s)
+    if out.num_parts == 0 and dyn[1 - canon].any():
+        # the state with more dynamic voxels may owe them to surface the other state only hides (the
+        # inside a slid panel uncovers, behind a panel the other state sees from the front): none of
+        # them is seen to have moved, so the motion is sought from the other state's side
+        alt = _solve(1 - canon, clouds, nrm, grid, occ, dyn, [views0, views1], b, num_parts, s)
+        if alt.num_parts:
+            msg = (f"no motion explains state {canon}'s dynamic voxels (the larger set); "
+                   f"state {1 - canon} is canonical instead")
+            log.info(msg)
+            alt.evidence["canonical_switched"] = msg
+            return alt
+    return out
+
+
+def _solve(canon: int, clouds: list[Cloud], nrm: list[np.ndarray], grid: voxels.VoxelGrid, occ: list[np.ndarray],
+           dyn: list[np.ndarray], views: list, b: np.ndarray, num_parts: int | None, s: InitSettings) -> CoarseInit:
+    """The coarse init with state ``canon`` canonical: the other state's free space and observations, the
+    canonical dynamic clusters, their hypotheses and the part selection. ``clouds`` / ``nrm`` the two
+    states' points and normals, ``occ`` / ``dyn`` [X, Y, Z] their occupied and dynamic voxels, ``views``
+    their train views (or None), ``b`` [2, 3] the robust bounds."""
     o = 1 - canon
+    diag, v = float(np.linalg.norm(b[1] - b[0])), grid.size
     ev: dict = dict(diagonal=diag, voxel_size=v, grid_shape=list(grid.shape),
                     occupied=[int(x.sum()) for x in occ], static=int((occ[0] & occ[1]).sum()),
-                    dynamic=[int(dyn0.sum()), int(dyn1.sum())], canonical=canon, degraded=[])
-    free = _free(grid, occ[o], [views0, views1][o], b, ev, s)
-    nrm = [_normals(c, 2.0 * v) for c in clouds]
+                    dynamic=[int(dyn[0].sum()), int(dyn[1].sum())], canonical=canon, degraded=[])
+    free = _free(grid, occ[o], views[o], b, ev, s)
     other = _other_state(clouds[o], nrm[o], grid, dyn[o], occ[0] & occ[1], free, b)
     keys, cent, (kn, kc), inverse = voxels.voxel_downsample(grid, clouds[canon].points, nrm[canon], clouds[canon].colors)
     if kn is not None:
@@ -195,12 +219,30 @@ def coarse_init(points0, points1, num_parts: int | None = None, settings: InitSe
             hyps += hyp.hypotheses(ctx, ci, full, full, raw)
         clusters.append(DynamicCluster(r, full, ident))
     sel = select_with_splits(ctx, hyps, clusters, clouds[canon].points, inverse, num_parts, ev["degraded"])
+    sel, extra = _panels(sel, clusters, ClusterPoints(cent, kn, kc), other, grid, s, ev, ctx.axes)
     ev["clusters"] = [dict(id=cl.id, voxels=len(c.rows), size_frac=round(float(cl.size_frac), 4),
                            identity_violating=round(float(np.mean(c.identity >= s.costs.violating)), 3))
                       for cl, c in zip(comps, clusters)]
     ev["decisions"] = sel.decisions
     ev["num_parts_estimated"] = len(sel.parts) if num_parts is None else None
-    return _assemble(canon, inverse, clusters, sel, v, ev, s)
+    return _assemble(canon, inverse, clusters, sel, v, ev, s, extra)
+
+
+def _panels(sel: Selection, clusters: list[DynamicCluster], every: ClusterPoints, other: scoring.OtherState,
+            grid: voxels.VoxelGrid, s: InitSettings, ev: dict, axes: list[np.ndarray]) -> tuple[Selection, dict[int, tuple]]:
+    """The selection with in-plane slides that jump across coplanar static surface re-read as panels
+    (gear.init.panels), and the canonical voxels (rows, centroids) each re-read part (1-based) takes in
+    addition."""
+    rows = [np.concatenate([c.rows[lab == k] for c, lab in zip(clusters, sel.labels)])
+            for k in range(1, len(sel.parts) + 1)]
+    got = panels.regrow([p.T for p in sel.parts], rows, every, other, grid, s, axes)
+    ev["panels"] = [g.record for g in got]
+    if not got:
+        return sel, {}
+    parts = list(sel.parts)
+    for g in got:
+        parts[g.part] = dataclasses.replace(parts[g.part], T=g.T, source=parts[g.part].source + "+panel")
+    return dataclasses.replace(sel, parts=tuple(parts)), {g.part + 1: (g.rows, every.points[g.rows]) for g in got}
 
 
 def _free(grid: voxels.VoxelGrid, occ_o: np.ndarray, views_o, bounds: np.ndarray, ev: dict,
@@ -264,16 +306,20 @@ def _context(grid: voxels.VoxelGrid, occ: list[np.ndarray], dyn_o: np.ndarray, f
 
 
 def _assemble(canon: int, inverse: np.ndarray, clusters: list[DynamicCluster], sel: Selection, v: float, ev: dict,
-              s: InitSettings) -> CoarseInit:
+              s: InitSettings, extra: dict[int, tuple[np.ndarray, np.ndarray]]) -> CoarseInit:
     """Per-point labels (``inverse`` [N] each canonical point's voxel row) and the joint reading of every
-    selected part."""
+    selected part; ``extra`` maps a part (1-based) to the voxels outside the dynamic clusters it also holds
+    (rows [m], centroids [m, 3])."""
     key_part = np.zeros(int(inverse.max()) + 1 if len(inverse) else 0, dtype=np.int64)
     for c, lab in zip(clusters, sel.labels):
         key_part[c.rows] = lab
+    for k, (r, _) in extra.items():
+        key_part[r] = k
     labels = np.where(inverse >= 0, key_part[np.maximum(inverse, 0)], 0)
     Ts, types, axes, origins, amounts = [], [], [], [], []
     for k, p in enumerate(sel.parts, start=1):
-        mine = np.concatenate([c.voxels.points[lab == k] for c, lab in zip(clusters, sel.labels)])
+        mine = np.concatenate([c.voxels.points[lab == k] for c, lab in zip(clusters, sel.labels)]
+                              + ([extra[k][1]] if k in extra else []))
         g = joint_from_transform(p.T, mine.mean(0), np.radians(s.prismatic_below_deg))
         Ts.append(p.T)
         types.append(g.type)

@@ -189,6 +189,23 @@ class SweepSettings:
 
 
 @dataclass(frozen=True)
+class PanelSettings:
+    """In-plane sliding panels (gear.init.panels; ``[init.panels]``): a slide that jumps a planar strip
+    across coplanar static surface is re-read as the whole panel sliding by the strip's width."""
+
+    enabled: bool = True
+    """Try the panel reading on every selected slide."""
+    in_plane_deg: float = 10.0
+    """A slide is in the part's plane when its direction is within this angle of the plane."""
+    slab: float = 0.5
+    """Static voxels are coplanar with the part within this many voxels of its plane (a second panel
+    on another track lies a panel thickness plus a gap behind it)."""
+    fill_frac: float = 0.7
+    """The jump goes through the surface when at least this share of the voxel cells between the strip
+    and its landing place, under the strip's footprint, hold coplanar static surface."""
+
+
+@dataclass(frozen=True)
 class InitSettings:
     """Coarse-init settings (preset table ``[init]``). Lengths are relative to the voxel or object."""
 
@@ -219,3 +236,5 @@ class InitSettings:
     """Splitting explained components into further parts."""
     sweep: SweepSettings = field(default_factory=SweepSettings)
     """The (off by default) sweep check along each joint path."""
+    panels: PanelSettings = field(default_factory=PanelSettings)
+    """The panel reading of in-plane slides."""
