@@ -346,7 +346,7 @@ def _sideboard(x0, width, scale, seed):
 def test_a_panel_sliding_in_its_own_plane_slides_by_its_travel(scale):
     """A 0.5 wide panel slid 0.3 sideways: only the 0.3 strip it leaves is dynamic, and moved by the panel
     width it lands on the strip the panel covers in the other state. The panel reading takes the coplanar
-    overlap into the part and finds the travel, at any size; without it the slide is the width."""
+    overlap into the part and finds the travel, at any size; without it the strip jumps."""
     a, b = _sideboard(0.05, 0.5, scale, 0), _sideboard(0.35, 0.5, scale, 1)
     s = InitSettings()
     ci = coarse_init(a, b, None, s)
@@ -356,7 +356,10 @@ def test_a_panel_sliding_in_its_own_plane_slides_by_its_travel(scale):
     on_panel = np.abs(canon[:, 1] + 0.02 * scale) < 1e-9
     assert ci.evidence["panels"] and (ci.labels[on_panel] == 1).mean() > 0.8 and (ci.labels[~on_panel] == 1).mean() < 0.02
     off = coarse_init(a, b, None, dataclasses.replace(s, panels=dataclasses.replace(s.panels, enabled=False)))
-    assert abs(off.amounts[0] / scale - 0.5) < 0.04
+    # without it the strip jumps: a slide by the panel width, or the half-turn that mirrors it onto the other strip
+    jump = abs(off.amounts[0] / scale - 0.5) < 0.04 if off.joint_types == ("prismatic",) else \
+        abs(off.amounts[0] - np.pi) < 0.1
+    assert off.num_parts == 1 and jump, (off.joint_types, off.amounts)
 
 
 def test_a_narrow_panel_sliding_past_free_space_keeps_its_slide():
@@ -388,3 +391,27 @@ def test_a_panel_whose_open_state_only_uncovers_hidden_surface_is_found_from_the
     recs = match_joints([JointMotion(t, a, o, 0.0) for t, a, o in zip(ci.joint_types, ci.axes, ci.origins)], gts)
     assert "canonical_switched" in ci.evidence and ci.joint_types == ("prismatic", "prismatic"), ci.evidence
     assert all(r["status"] == "matched" and r["axis_ang"] <= 5.0 for r in recs), recs
+
+
+def test_slides_run_along_the_object_axes():
+    """A slide 45° between two body axes is not furniture's (a drawer landed on the identical front a row
+    up); one a few degrees off an axis is laid onto it, its length re-fitted within a voxel."""
+    from gear.init.hypotheses import on_axes, slide_on_axis
+
+    axes = list(np.eye(3))
+    assert not on_axes(np.array([0.2, 0.2, 0.0]), axes, 15.0)
+    tilt = 0.3 * np.array([np.cos(np.radians(8)), np.sin(np.radians(8)), 0.0])
+    assert on_axes(tilt, axes, 15.0) and on_axes(np.zeros(3), axes, 15.0)
+    T = np.eye(4)
+    T[:3, 3] = tilt
+    v = 0.01
+    true = np.array([0.305, 0.0, 0.0])
+
+    def score(Tc):  # best at the true slide along x
+        return float(np.linalg.norm(Tc[:3, 3] - true))
+
+    out = slide_on_axis(T, axes, score, v)
+    assert np.allclose(out[:3, :3], np.eye(3)) and out[1, 3] == 0.0 and out[2, 3] == 0.0
+    assert abs(out[0, 3] - 0.305) <= 0.125 * v + 1e-12
+    T[:3, 3] = -tilt  # the sense is kept
+    assert slide_on_axis(T, axes, lambda Tc: float(np.linalg.norm(Tc[:3, 3] + true)), v)[0, 3] < 0

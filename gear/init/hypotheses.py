@@ -140,6 +140,8 @@ def hypotheses(ctx: SearchContext, ci: int, search: ClusterPoints, full: Cluster
         if not variants:
             continue
         best = min(variants, key=lambda x: score(x.T))
+        if s.search.slides_on_axes and _degrees(best.T) == 0.0:
+            best = Motion(slide_on_axis(best.T, ctx.axes, score, v), best.source)
         cost, covers = scoring.evaluate(best.T, full, ctx.other, ctx.grid, s.support, s.costs)
         if s.sweep.enabled:
             hit = sweep_collisions(best.T, full.points, ctx.static_tree, v, s.sweep, s.prismatic_below_deg)
@@ -197,7 +199,34 @@ def _variants(ctx: SearchContext, m: Motion, score, pts: np.ndarray, raw: np.nda
         variants.append(Motion(local_search(snap, score, v), mv.source + "+snap"))
     # a small rotation is read as a prismatic joint, so it competes as the slide it will become
     # (a few-degree tilt can lay two flush fronts at different depths onto one plane)
-    return [mv for mv in variants if hinge_ok(ctx, mv.T, pts) and not 0 < _degrees(mv.T) < s.prismatic_below_deg]
+    return [mv for mv in variants if hinge_ok(ctx, mv.T, pts) and not 0 < _degrees(mv.T) < s.prismatic_below_deg
+            and (not s.search.slides_on_axes or _degrees(mv.T) > 0 or on_axes(mv.T[:3, 3], ctx.axes, s.search.axis_snap_deg))]
+
+
+def slide_on_axis(T: np.ndarray, axes: list, score, v: float) -> np.ndarray:
+    """Slide ``T`` [4, 4] laid onto the nearest of ``axes``, its length re-fitted by ``score`` within a voxel
+    (``v``) in quarter-voxel steps: the search's direction wanders a few degrees with the voxel noise."""
+    t = T[:3, 3]
+    if not axes or not np.any(t):
+        return T
+    a = max(axes, key=lambda x: abs(float(x @ t)))
+    a = a * np.sign(a @ t)
+    best, best_sc = T, np.inf
+    for L in float(a @ t) + np.arange(-4, 5) * 0.25 * v:
+        Ta = np.eye(4)
+        Ta[:3, 3] = L * a
+        sc = score(Ta)
+        if sc < best_sc:
+            best, best_sc = Ta, sc
+    return best
+
+
+def on_axes(t: np.ndarray, axes: list, max_deg: float) -> bool:
+    """Translation ``t`` [3] runs within ``max_deg`` of one of ``axes`` (True without axes or motion)."""
+    n = float(np.linalg.norm(t))
+    if n == 0 or not axes:
+        return True
+    return max(abs(float(a @ t)) for a in axes) >= n * np.cos(np.radians(max_deg))
 
 
 def revolute_projection(T: np.ndarray, prismatic_below_deg: float) -> np.ndarray:

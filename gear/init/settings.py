@@ -59,6 +59,10 @@ class SearchSettings:
     to the candidates of every cluster (the best this many over all axes; 0 = none)."""
     axis_snap_deg: float = 15.0
     """Hypotheses whose joint axis is this close to a world / body axis are also tried snapped to it."""
+    slides_on_axes: bool = True
+    """Slides whose direction is farther than ``axis_snap_deg`` from every world / body axis are dropped:
+    furniture slides along its body's axes, and a diagonal slide is a drawer landed on the identical
+    front one row up or across."""
     hinge_max_dist: int = 3
     """A revolute hypothesis's axis must pass within this many voxels of an observed point."""
     hinge_at_body: bool = True
