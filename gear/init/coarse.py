@@ -230,8 +230,8 @@ def _solve(canon: int, clouds: list[Cloud], nrm: list[np.ndarray], grid: voxels.
 
 def _panels(sel: Selection, clusters: list[DynamicCluster], every: ClusterPoints, other: scoring.OtherState,
             grid: voxels.VoxelGrid, s: InitSettings, ev: dict, axes: list[np.ndarray]) -> tuple[Selection, dict[int, tuple]]:
-    """The selection with in-plane slides that jump across coplanar static surface re-read as panels
-    (gear.init.panels), and the canonical voxels (rows, centroids) each re-read part (1-based) takes in
+    """The selection with motions that carry a planar strip across coplanar static surface re-read as panels
+    sliding (gear.init.panels), and the canonical voxels (rows, centroids) each re-read part (1-based) takes in
     addition."""
     rows = [np.concatenate([c.rows[lab == k] for c, lab in zip(clusters, sel.labels)])
             for k in range(1, len(sel.parts) + 1)]

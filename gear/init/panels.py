@@ -134,7 +134,7 @@ def regrow(parts_T: list[np.ndarray], part_rows: list[np.ndarray], keys_points: 
             continue
         Tn, add, rec = got
         held[add] = True
-        log.info("part %d: slide of %.4g across coplanar static surface re-read as a panel sliding %.4g",
-                 k + 1, rec["slide"], rec["slide_new"])
+        log.info("part %d: a motion carrying a planar strip %.4g across coplanar static surface re-read as a "
+                 "panel sliding %.4g", k + 1, rec["slide"], rec["slide_new"])
         out.append(Regrowth(k, Tn, add, dict(part=k + 1, **rec)))
     return out
