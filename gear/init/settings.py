@@ -60,7 +60,8 @@ class SearchSettings:
     axis_snap_deg: float = 15.0
     """Hypotheses whose joint axis is this close to a world / body axis are also tried snapped to it."""
     slides_on_axes: bool = True
-    """Slides whose direction is farther than ``axis_snap_deg`` from every world / body axis are dropped:
+    """Slides whose direction is farther than ``axis_snap_deg`` from every world / body axis are dropped,
+    and each hypothesis's chosen slide is laid onto its nearest axis (length re-fitted within a voxel):
     furniture slides along its body's axes, and a diagonal slide is a drawer landed on the identical
     front one row up or across."""
     hinge_max_dist: int = 3
@@ -194,13 +195,14 @@ class SweepSettings:
 
 @dataclass(frozen=True)
 class PanelSettings:
-    """In-plane sliding panels (gear.init.panels; ``[init.panels]``): a slide that jumps a planar strip
-    across coplanar static surface is re-read as the whole panel sliding by the strip's width."""
+    """In-plane sliding panels (gear.init.panels; ``[init.panels]``): a motion that carries a planar strip
+    across coplanar static surface (a slide by the panel's width, or a half-turn mirroring the strip) is
+    re-read as the whole panel sliding by the strip's width."""
 
     enabled: bool = True
-    """Try the panel reading on every selected slide."""
+    """Try the panel reading on every selected part."""
     in_plane_deg: float = 10.0
-    """A slide is in the part's plane when its direction is within this angle of the plane."""
+    """The motion is in the part's plane when it carries the part's centroid within this angle of it."""
     slab: float = 0.5
     """Static voxels are coplanar with the part within this many voxels of its plane (a second panel
     on another track lies a panel thickness plus a gap behind it)."""
@@ -241,4 +243,4 @@ class InitSettings:
     sweep: SweepSettings = field(default_factory=SweepSettings)
     """The (off by default) sweep check along each joint path."""
     panels: PanelSettings = field(default_factory=PanelSettings)
-    """The panel reading of in-plane slides."""
+    """The panel reading of in-plane motions."""
