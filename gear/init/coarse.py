@@ -11,7 +11,7 @@ not mistaken for a slide. The search weights are colour-gated per cluster (gear.
 part must cover some of the other state's dynamic voxels (see gear.init.selection).
 
 Module order (imports run one way): settings, voxels -> clusters, planes, registration, colour ->
-scoring -> hypotheses -> selection -> coarse.
+scoring -> hypotheses -> selection, panels -> coarse.
 """
 from __future__ import annotations
 

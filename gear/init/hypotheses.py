@@ -209,8 +209,7 @@ def slide_on_axis(T: np.ndarray, axes: list, score, v: float) -> np.ndarray:
     t = T[:3, 3]
     if not axes or not np.any(t):
         return T
-    a = max(axes, key=lambda x: abs(float(x @ t)))
-    a = a * np.sign(a @ t)
+    a = nearest_axis(t, axes)
     best, best_sc = T, np.inf
     for L in float(a @ t) + np.arange(-4, 5) * 0.25 * v:
         Ta = np.eye(4)
@@ -219,6 +218,12 @@ def slide_on_axis(T: np.ndarray, axes: list, score, v: float) -> np.ndarray:
         if sc < best_sc:
             best, best_sc = Ta, sc
     return best
+
+
+def nearest_axis(d: np.ndarray, axes: list) -> np.ndarray:
+    """The one of ``axes`` (non-empty) nearest in direction to ``d`` [3], with ``d``'s sense."""
+    a = max(axes, key=lambda x: abs(float(x @ d)))
+    return a * np.sign(a @ d)
 
 
 def on_axes(t: np.ndarray, axes: list, max_deg: float) -> bool:

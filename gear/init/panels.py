@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gear.init import planes, scoring
+from gear.init.hypotheses import nearest_axis, on_axes
 from gear.init.scoring import ClusterPoints
 from gear.init.settings import InitSettings
 from gear.init.voxels import VoxelGrid
@@ -69,9 +70,8 @@ def regrow_slide(T: np.ndarray, part: ClusterPoints, free: ClusterPoints, free_r
         return None
     u = u - (u @ n) * n
     u /= np.linalg.norm(u)
-    near = [a * np.sign(a @ u) for a in axes if abs(a @ u) >= np.cos(np.radians(s.search.axis_snap_deg))]
-    if near:  # furniture slides along its body's axes
-        u = max(near, key=lambda a: float(a @ u))
+    if axes and on_axes(u, axes, s.search.axis_snap_deg):  # furniture slides along its body's axes
+        u = nearest_axis(u, axes)
     w = np.cross(n, u)
     a, b = part.points @ u, part.points @ w  # [n] in-plane coordinates: along the slide, across it
     strip = float(a.max() - a.min()) + v
