@@ -113,6 +113,34 @@ def test_scripted_opener_reaches_the_target(gt_assets, family, target):
     assert abs(info["q"] - env.target_q) <= env.settings.success_tol * span
 
 
+def test_the_opener_goes_in_deeper_when_its_fingers_close_on_nothing(gt_assets, tmp_path):
+    """A handle site 3.5 cm in front of the handle (a reconstructed site off its hull): the first close holds
+    nothing, and the opener opens and inserts again, deeper, until it holds the handle."""
+    import shutil
+
+    import mujoco
+    from lxml import etree
+    from twin.envs import ArticulateEnv
+    from twin.envs.opener import run_opener
+    from twin.envs.settings import OpenerSettings
+
+    folder = shutil.copytree(gt_assets["drawer"], tmp_path / "drawer")
+    model = mujoco.MjModel.from_xml_path(str(folder / "asset.xml"))
+    tree = etree.parse(str(folder / "asset.xml"))
+    for site in tree.iter("site"):
+        if site.get("name", "").endswith("_handle"):
+            R = np.zeros(9)
+            mujoco.mju_quat2Mat(R, model.site(site.get("name")).quat)
+            pos = model.site(site.get("name")).pos - 0.035 * R.reshape(3, 3)[:, 2]  # back along the approach
+            site.set("pos", " ".join(f"{x:.6f}" for x in pos))
+    tree.write(str(folder / "asset.xml"))
+    env = ArticulateEnv(asset=str(folder), target=0.8)
+    ok, info, _ = run_opener(env, seed=1, max_steps=500, settings=OpenerSettings(regrasps=0))
+    assert not ok and not info["grasped"]
+    ok, info, _ = run_opener(env, seed=1, max_steps=500)
+    assert ok and info["grasped"]
+
+
 def test_grasp_lock_needs_both_pads_on_a_part(gt_assets):
     from twin.envs import ArticulateEnv
 

@@ -74,6 +74,8 @@ def test_no_protrusion_gives_the_far_edge():
 
     assert radial(h.position) > 0.9 * radial(lid.vertices).max()  # near the free edge
     assert np.linalg.norm(lid.nearest.on_surface([h.position])[1]) < 0.01 * diag  # on the lid
+    # nothing to pinch: the fingers close along the free edge, so both pads land on the lid, none past it
+    assert abs(np.dot(h.axis, j.axis / np.linalg.norm(j.axis))) > 0.99
 
 
 def test_closed_state_is_the_one_nearest_the_static_body():
@@ -120,3 +122,4 @@ def test_a_bar_that_fused_away_is_found_from_its_surfels():
     _, (h,), _ = find_handles(joints, flat, "start", diag, surfels=surfels)
     assert h.source == "protrusion"
     assert np.linalg.norm(np.subtract(h.position, _true_position(obj, 1, "start"))) < 0.01
+

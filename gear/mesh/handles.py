@@ -22,7 +22,8 @@ Handle, on the part's mesh in its closed state:
    middle); ``approach = -n``;
 4. no protrusion ('far_edge'): for a hinged part the outer-face point farthest from the hinge line at
    the face's mid-height (set in from the edge), for a sliding part the centre of its front face (the
-   largest free side: a drawer's front, a sliding panel's face).
+   largest free side: a drawer's front, a sliding panel's face); the fingers close along the face, not
+   across its edge, so both pads rest on it.
 Every threshold is a fraction of the part's size (the diagonal of its robust bounds).
 """
 from __future__ import annotations
@@ -237,7 +238,11 @@ def protrusion_handle(v: np.ndarray, face: OuterFace, s: HandleSettings = Handle
 def far_edge_handle(mesh: trimesh.Trimesh, face: OuterFace, joint_type: str, axis, origin,
                     s: HandleSettings = HandleSettings()) -> dict:
     """Grasp frame without a protrusion: the outer-face point farthest from the hinge line at the face's
-    mid-height, set in by ``edge_inset_frac`` (hinged), or the front face's centre (sliding)."""
+    mid-height, set in by ``edge_inset_frac`` (hinged), or the front face's centre (sliding).
+
+    There is nothing to pinch, so the fingers close along the face's long side (for a hinged part: along the
+    free edge) and both pads come down side by side on the face; closing across the edge instead would leave
+    one pad hanging past it. ``width`` is the slab's thickness there (how far the pads stand apart at first)."""
     n, p = face.normal, face.points  # [M, 3]
     v = np.asarray(mesh.vertices, np.float64)
     if joint_type == "prismatic":
@@ -246,7 +251,7 @@ def far_edge_handle(mesh: trimesh.Trimesh, face: OuterFace, joint_type: str, axi
         position = c + (face.level - c @ n) * n
         u, w = _in_face_basis(n)
         ext_u, ext_w = (np.ptp(p @ d) for d in (u, w))
-        across = w if ext_u >= ext_w else u  # fingers close across the face's short side
+        close = u if ext_u >= ext_w else w  # along the face's long side: both pads stay on it
     else:
         a, o = unit(np.asarray(axis, np.float64)), np.asarray(origin, np.float64)
         a = unit(a - (a @ n) * n)  # the hinge direction in the face
@@ -256,9 +261,10 @@ def far_edge_handle(mesh: trimesh.Trimesh, face: OuterFace, joint_type: str, axi
         r_far = float(robust_bounds(np.c_[(p - o) @ across, np.zeros((len(p), 2))])[1, 0])
         position = o + 0.5 * (t_lo + t_hi) * a + (r_far - s.edge_inset_frac * face.size) * across
         position = position + (face.level - position @ n) * n  # mid-height, at the free edge, on the face
+        close = a  # along the free edge, not across it
     local = np.linalg.norm(v - position, axis=1) < s.pinch_radius_frac * face.size  # [V] the part around it
-    width = float(np.ptp(v[local] @ n)) if local.sum() >= 2 else 0.0  # pinch across the slab
-    return dict(position=position, approach=-n, axis=unit(across), width=width, length=0.0, standoff=0.0,
+    width = float(np.ptp(v[local] @ n)) if local.sum() >= 2 else 0.0  # the slab's thickness there
+    return dict(position=position, approach=-n, axis=unit(close), width=width, length=0.0, standoff=0.0,
                 source="far_edge")
 
 

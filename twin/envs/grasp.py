@@ -29,7 +29,7 @@ class GraspLock:
         """Id of the locked body, or -1."""
         return int(model.eq_obj2id[self.eq]) if data.eq_active[self.eq] else -1
 
-    def _pinched(self, model: mujoco.MjModel, data: mujoco.MjData) -> int:
+    def pinched(self, model: mujoco.MjModel, data: mujoco.MjData) -> int:
         """A movable body both pads touch, or -1."""
         pairs = data.contact.geom[: data.ncon]  # [C, 2] geom ids of the active contacts
         touched: list[set[int]] = [set(), set()]
@@ -48,7 +48,7 @@ class GraspLock:
             return
         if active:
             return
-        body = self._pinched(model, data)
+        body = self.pinched(model, data)
         if body < 0:
             return
         inv, rel_quat = np.zeros(4), np.zeros(4)  # [4], [4]: the part's orientation in the hand's frame

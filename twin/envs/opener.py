@@ -6,8 +6,10 @@ It reads the environment's state (a privileged expert, not a learned policy): th
 joint's axis and anchor and the hand's target.
 
 Phases: ``approach`` (to ``pregrasp`` in front of the handle, each finger ``finger_margin`` beyond half the
-handle's width), ``insert`` (to the environment's grasp point, ``grasp_depth`` x standoff into the handle),
-``close`` (fingers shut for ``close_time``), ``pull`` (each step the hand's target goes to where the held
+handle's width), ``insert`` (to the environment's grasp point, ``grasp_depth`` x standoff into the handle, or until both pads
+touch the part: a handle-less face is pressed, not pushed shut),
+``close`` (fingers shut for ``close_time``; when they hold nothing of the part, up to ``regrasps`` times: open and
+insert ``regrasp_depth`` deeper), ``pull`` (each step the hand's target goes to where the held
 point, the TCP, would be with the joint at a reference that runs toward the target at ``hinge_speed`` /
 ``slide_speed``, at most ``max_lead`` ahead: rotated about the hinge axis through its anchor, or moved
 along the slide axis; the hand turns about world z with the handle's approach direction).
@@ -38,7 +40,8 @@ class HandleOpener:
         self.reset()
 
     def reset(self) -> None:
-        self.phase, self.phase_steps, self.q_ref = "approach", 0, None
+        self.phase, self.phase_steps, self.q_ref, self.hold = "approach", 0, None, None
+        self.regrasps, self.deeper = 0, 0.0  # tries so far, and how much deeper than the grasp point they go
 
     @property
     def dt(self) -> float:
@@ -63,11 +66,20 @@ class HandleOpener:
             goal = grasp - (s.pregrasp + env.settings.grasp_depth * 2.0 * j.half[2]) * rot[:, 2]
             self._advance(np.linalg.norm(tcp - goal) < s.settle_tol)
         elif self.phase == "insert":
-            goal = grasp
-            self._advance(np.linalg.norm(tcp - goal) < s.settle_tol)
-        elif self.phase == "close":
-            goal, grip = grasp, 1.0
-            self._advance(self.phase_steps * self.dt >= s.close_time)
+            goal = grasp + self.deeper * rot[:, 2]
+            # both pads already on the part (a handle-less face): pressing on would push the part shut
+            on_part = env.locks[env.k].pinched(env.scene.model, d) >= 0
+            self._advance(on_part or np.linalg.norm(tcp - goal) < s.settle_tol)
+            self.hold = tcp.copy()
+        elif self.phase == "close":  # the hand stays where the insert ended, so it does not push the part
+            goal, grip = self.hold, 1.0
+            closed = self.phase_steps * self.dt >= s.close_time
+            if closed and env.locks[env.k].held(env.scene.model, d) < 0 and self.regrasps < s.regrasps:
+                # the fingers closed on nothing of the part: open, and go in deeper
+                self.regrasps, self.deeper = self.regrasps + 1, self.deeper + s.regrasp_depth
+                self.phase, self.phase_steps = "insert", 0
+            else:
+                self._advance(closed)
         else:
             goal, grip = self._pull_goal(tcp.copy()), 1.0
         return self._action(goal, rot[:, 2], grip)

@@ -60,6 +60,11 @@ class OpenerSettings:
     """Distance of the TCP to a waypoint that counts as reached (m)."""
     close_time: float = 0.3
     """Time the fingers get to close before pulling (s)."""
+    regrasps: int = 2
+    """Times the hand opens and inserts again when the closed fingers hold nothing of the part (a handle hull
+    off the site, a handle that is only a bump): each try goes ``regrasp_depth`` deeper, toward the face."""
+    regrasp_depth: float = 0.01
+    """How much deeper each new try inserts (m)."""
     hinge_speed: float = 0.6
     """Largest opening speed of a hinge (rad/s)."""
     slide_speed: float = 0.25
