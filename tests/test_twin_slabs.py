@@ -108,6 +108,20 @@ def test_handle_keeps_its_own_hull_with_a_gap_behind_it():
     assert without.handle_hulls == 0
 
 
+def test_a_handle_missing_from_the_mesh_gets_a_box_of_its_measured_size():
+    """A handle found from the surfels (a thin bar the fusion smoothed away) is not in the mesh: it gets a
+    box of its measured width x length over the front half of its standoff, with the gap behind it."""
+    _, h = door_with_handle()
+    door = rippled(trimesh.creation.box(bounds=[[-0.25, -0.02, 0.0], [0.25, 0.0, 0.7]]), amp=0.0005)
+    r = part_collision(door, ExportSettings(), "door", handle=h)
+    assert r.handle_hulls == 1 and any("not in the mesh" in n for n in r.info)
+    lo, hi = r.hulls[r.boxes].bounds
+    assert hi[1] < -0.02 - 0.01 and lo[1] == pytest.approx(h.position[1], abs=1e-6)  # the front half, a gap behind
+    assert hi[0] - lo[0] == pytest.approx(h.width, abs=0.003) and hi[2] - lo[2] == pytest.approx(h.length, abs=0.003)
+    flat = Handle(h.position, h.approach, h.axis, h.width, 0.0, 0.0, "far_edge")  # nothing to hold: no box
+    assert part_collision(door, ExportSettings(), "door", handle=flat).handle_hulls == 0
+
+
 def test_open_pieces_are_bisected_and_closed_ones_fall_back_to_it():
     a = np.linspace(0, np.pi, 40)
     z = np.linspace(0, 0.5, 20)
