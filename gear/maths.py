@@ -84,12 +84,13 @@ class JointFit:
     type: str
     """'revolute' or 'prismatic'."""
     axis: np.ndarray
-    """[3] unit axis (revolute: rotation axis, sign such that the angle is in [0, pi]; prismatic:
-    translation direction)."""
+    """[3] unit axis (revolute: rotation axis, sign such that the angle is in [0, pi], except a half-turn
+    that ``half_turn_path`` turned round; prismatic: translation direction)."""
     origin: np.ndarray
     """[3] revolute: the axis point nearest the given centre; prismatic: the centre itself."""
     amount: float
-    """Joint value of the other state: radians (revolute) or scene units (prismatic), >= 0."""
+    """Joint value of the other state: radians (revolute, up to pi + the half-turn tolerance) or scene
+    units (prismatic), >= 0."""
     rotation: float
     """Rotation angle of the input motion, radians (the evidence for the type)."""
     screw: float
@@ -151,3 +152,33 @@ def object_scale(points, trim: float = 0.001) -> float:
     threshold in the project is a fraction of this."""
     lo, hi = robust_bounds(points, trim)
     return float(np.linalg.norm(hi - lo))
+
+
+def sweep_intrusion(fit: JointFit, part, static, steps: int = 5, inset: float = 0.02) -> float:
+    """Mean share of the part's points ``part`` [N, 3] (canonical state) inside the static points' robust
+    bounding box, shrunk by ``inset`` x its diagonal, at ``steps`` poses evenly inside the joint's path
+    from 0 to ``fit.amount``: how much of the path runs through the static body."""
+    p = np.asarray(part, np.float64).reshape(-1, 3)
+    lo, hi = robust_bounds(static, 0.01)
+    pad = inset * float(np.linalg.norm(hi - lo))
+    lo, hi = lo + pad, hi - pad
+    shares = []
+    for t in np.arange(1, steps + 1) / (steps + 1):
+        T = fit.transform(t * fit.amount)
+        q = p @ T[:3, :3].T + T[:3, 3]
+        shares.append(float(np.mean(np.all((q > lo) & (q < hi), axis=1))))
+    return float(np.mean(shares))
+
+
+def half_turn_path(fit: JointFit, part, static, tol: float = np.radians(5.0)) -> tuple[JointFit, dict | None]:
+    """A revolute motion within ``tol`` of a half-turn reaches the same pose turning either way: about
+    ``axis`` by ``amount``, or about ``-axis`` by 2 pi - ``amount``. Two states cannot tell the two paths
+    apart, but a lid does not swing through its box: keep the path through less of the static body's
+    bounding box (``sweep_intrusion``), the given one unless the other is clearly freer. Returns (fit,
+    evidence or None when the motion is no half-turn)."""
+    if fit.type != "revolute" or fit.amount < np.pi - tol or len(part) == 0 or len(static) < 4:
+        return fit, None
+    other = JointFit("revolute", -fit.axis, fit.origin, 2.0 * np.pi - fit.amount, fit.rotation, -fit.screw)
+    here, there = sweep_intrusion(fit, part, static), sweep_intrusion(other, part, static)
+    flip = there < 0.5 * here and here - there > 0.05
+    return (other if flip else fit), {"intrusion": here, "other_way": there, "turned_round": bool(flip)}

@@ -28,7 +28,7 @@ from gear.freespace import DepthViews
 from gear.init import coarse_init
 from gear.init.settings import InitSettings
 from gear.io.result import ArticulationResult, JointResult, PartResult, mesh_relpath
-from gear.maths import joint_from_transform, object_scale
+from gear.maths import half_turn_path, joint_from_transform, object_scale
 from gear.mesh.complete import complete_prismatic
 from gear.mesh.handles import HandleSettings, find_handles
 from gear.mesh.tsdf import MeshSettings, part_meshes
@@ -159,11 +159,14 @@ def joints_stage(scene, g: list, init, em: EMOutput, s: EMSettings) -> Joints:
         T_raw = dq_to_matrix(state.dqs[k].double()).numpy()
         est = joint_from_transform(T_raw, means[labels == k].mean(0), np.radians(s.prismatic_threshold_deg),
                                    state.types[k])
+        est, turn = half_turn_path(est, means[labels == k], means[labels == 0])
         # The result claims a 1-DoF joint: its motion is the joint's own (a revolute joint cannot slide
         # along its axis, a prismatic one cannot turn). What the raw EM motion had beyond that is evidence.
         T = est.transform()
         residuals[f"dynamic_{k}"] = {"screw": float(est.screw), "raw_rotation_deg": float(np.degrees(est.rotation)),
                                      "raw_transform": T_raw.tolist()}
+        if turn is not None:
+            residuals[f"dynamic_{k}"]["half_turn"] = turn
         joints.append(JointResult(part=k, type=est.type, axis=tuple(map(float, est.axis)),
                                   origin=tuple(map(float, est.origin)),
                                   state_values={canon: 0.0, other: float(est.amount)},

@@ -84,3 +84,23 @@ def test_object_scale_ignores_a_few_strays():
     assert object_scale(strays) == pytest.approx(np.sqrt(3.0), rel=0.01)
     assert object_scale(strays, trim=0.0) > 80.0  # exact bounds see them
     np.testing.assert_allclose(robust_bounds(pts[:10]), np.stack([pts[:10].min(0), pts[:10].max(0)]))
+
+
+def test_a_half_turn_keeps_the_path_that_does_not_swing_through_the_body():
+    """A lid flipped over by 180 degrees reaches the same pose turning either way; the joint turns it up and
+    over the back, not down through its box, whichever way the motion's axis came out."""
+    from gear.maths import half_turn_path, joint_from_transform, rotation_about_line
+
+    rng = np.random.default_rng(0)
+    box = rng.uniform([-0.3, -0.2, 0.0], [0.3, 0.2, 0.4], (3000, 3))  # [N, 3] the static body
+    lid = rng.uniform([-0.3, -0.2, 0.4], [0.3, 0.2, 0.42], (800, 3))  # [M, 3] resting on it
+    hinge = np.array([0.0, 0.2, 0.41])  # its back edge
+    for sign in (1.0, -1.0):
+        T = rotation_about_line(np.array([sign, 0.0, 0.0]), hinge, np.pi)
+        fit, ev = half_turn_path(joint_from_transform(T, lid.mean(0), kind="revolute"), lid, box)
+        mid = fit.transform(0.5 * fit.amount)  # a quarter turn along the kept path
+        assert (lid @ mid[:3, :3].T + mid[:3, 3])[:, 2].min() > 0.39  # stands up behind the box, not in it
+        assert np.allclose(fit.transform(), T, atol=1e-9)  # the same end pose
+        assert ev["intrusion"] < 0.05 < ev["other_way"] or ev["turned_round"]
+    quarter = joint_from_transform(rotation_about_line(np.array([1.0, 0.0, 0.0]), hinge, np.pi / 2), lid.mean(0))
+    assert half_turn_path(quarter, lid, box) == (quarter, None)  # not a half-turn: the motion says which way
