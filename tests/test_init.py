@@ -323,3 +323,29 @@ def test_the_shorter_of_two_equal_motions_is_the_part(scale):
     off = dataclasses.replace(s, accept=dataclasses.replace(s.accept, slide_tie=0.0))
     assert select_parts([slide, pull], ident, centers, grid, off).parts[0].source == "slide onto the neighbour"
 
+
+
+@pytest.mark.parametrize("scale", [0.3, 3.0])
+def test_side_by_side_drawers_pulled_a_voxel_and_a_half_apart_are_two_parts(scale):
+    """Two adjacent drawers whose pulls differ by 1.5 voxels are two parts (the EM, at the surfels'
+    resolution, merges touching parts that move alike); the same motion found twice a third of a voxel
+    apart (one part seen as two clusters) is one part."""
+    s = InitSettings()
+    c = s.costs
+    g = 0.01 * scale
+    xz = np.stack(np.meshgrid(np.arange(0, 20), np.arange(0, 10)), -1).reshape(-1, 2) * g  # a drawer front
+    a = np.c_[xz[:, 0], np.zeros(len(xz)), xz[:, 1]]
+    b = a + [21 * g, 0.0, 0.0]  # the next one, a voxel to its right
+    grid = voxels.VoxelGrid(np.full(3, -1.0 * scale), g, (200, 200, 200))
+    n = len(xz)
+
+    def pull(cluster: int, voxels_out: float) -> Hypothesis:
+        T = np.eye(4)
+        T[1, 3] = -voxels_out * g
+        return Hypothesis(cluster, T, np.full(n, c.supported - 1.0), np.arange(n) + cluster * n, f"pull{cluster}")
+
+    ident = [np.full(n, c.violating), np.full(n, c.violating)]
+    sel = select_parts([pull(0, 10.0), pull(1, 11.5)], ident, [a, b], grid, s)
+    assert len(sel.parts) == 2
+    sel = select_parts([pull(0, 10.0), pull(1, 10.3)], ident, [a, b], grid, s)
+    assert len(sel.parts) == 1 and sorted(sel.parts[0].clusters) == [0, 1]

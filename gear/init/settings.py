@@ -147,8 +147,10 @@ class AcceptSettings:
     that takes over mostly the same voxels with a gain within this fraction of the best's is chosen
     instead (0 = off): two identical fronts side by side both explain a pulled drawer, by its own pull or
     by a long slide onto the neighbour's front (gear.init.selection._shortest_tied_slide)."""
-    merge_motion: float = 2.0
-    """Two hypotheses are one part when their motions differ by under this many voxels ..."""
+    merge_motion: float = 0.5
+    """Two hypotheses are one part when their motions differ by under this many voxels (the same motion
+    found twice); farther apart they are two parts, e.g. adjacent drawers pulled a voxel or two apart: the
+    EM, at the surfels' resolution, merges touching parts that still move alike (gear.em.merge) ..."""
     merge_gap: float = 3.0
     """... and their voxels are within this many voxels of each other."""
 
