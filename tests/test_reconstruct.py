@@ -79,3 +79,32 @@ def test_drawer_end_to_end_completes_the_hidden_box(tmp_path_factory, tmp_path):
     # the fused surface alone covers the pulled-out part of the box; the sweep, nearly all of it
     assert sweeps[0]["seen_extent"] < 0.75 * extent(gt_mesh.vertices)
     assert extent(meshes[(1, state)].vertices) > 0.85 * extent(gt_mesh.vertices)
+
+
+def test_three_drawer_stack_end_to_end(tmp_path_factory):
+    """A small randomized chest of three drawers (dev seed 13, pulled 7, 16 and 23 cm: clearly different
+    amounts, as the README asks of a capture) at 128 px: three slides, each matched to its true drawer with
+    the axis within 1° and the pull within 5% (truth read here, in the test only)."""
+    from benchgen.families import make_random
+    from benchgen.synth import SynthSettings, synthesize
+    from gear.io import load_scene
+    from gear.io.gt import load_gt
+    from gear.metrics import JointMotion, match_joints
+    from gear.reconstruct import reconstruct
+    from gear_twin.build import pipeline_settings
+
+    data = str(tmp_path_factory.mktemp("rec") / "drawers3")
+    obj = make_random(13, "drawer_stack", drawers=3, columns=1, still_prob=0.0)
+    synthesize(obj, data, SynthSettings(views=24, test_views=2, res=128, seed=13))
+    fast = {"recon": {"iterations": 40}, "em": {"iterations": 30, "alternate_every": 10, "classify_at": 10,
+                                                "resolution_scale": 1.0, "test_views": 2},
+            "mesh": {"voxel_frac": 0.012, "sdf_trunc_frac": 0.04, "max_views": 6, "resolution_scale": 1.0}}
+    result, _ = reconstruct(load_scene(data), pipeline_settings("fast", fast, seed=0))
+    assert [j.type for j in result.joints] == ["prismatic"] * 3
+    other = next(st for st in result.joints[0].state_values if st != result.canonical_state)
+    pred = [JointMotion(j.type, np.array(j.axis), np.array(j.origin), j.state_values[other]) for j in result.joints]
+    truth = [JointMotion(j.type, np.array(j.axis), np.array(j.origin), j.end - j.start) for j in load_gt(data).joints]
+    for rec in match_joints(pred, truth):
+        assert rec["status"] == "matched" and rec["axis_ang"] < 1.0
+        p, g = abs(pred[rec["pred"]].motion), abs(truth[rec["gt"]].motion)
+        assert abs(p - g) < 0.05 * g
