@@ -8,6 +8,7 @@ import trimesh
 
 from benchgen import procedural
 from gear.io.result import JointResult
+from gear.mesh.handle_settings import HandleSettings
 from gear.mesh.handles import closed_state, find_handles
 
 
@@ -123,3 +124,23 @@ def test_a_bar_that_fused_away_is_found_from_its_surfels():
     assert h.source == "protrusion"
     assert np.linalg.norm(np.subtract(h.position, _true_position(obj, 1, "start"))) < 0.01
 
+
+
+def test_a_sliding_panel_is_grasped_on_its_face_not_its_end_edge():
+    """A panel slides in its own plane, so the face along its motion is its thin end edge; a stub of track
+    there is no handle. With none on the broad face the grasp is the front face's centre."""
+    panel = trimesh.util.concatenate([trimesh.creation.box(bounds=[[-0.25, -0.01, 0.0], [0.25, 0.0, 0.8]]),
+                                      trimesh.creation.box(bounds=[[0.25, -0.01, 0.0], [0.285, 0.0, 0.06]])])
+    static = trimesh.util.concatenate([trimesh.creation.box(bounds=[[-0.6, 0.02, -0.05], [0.6, 0.04, 0.9]]),
+                                       trimesh.creation.box(bounds=[[-0.3, -0.05, -0.05], [-0.28, 0.04, 0.9]])])
+    shift = np.eye(4)
+    shift[0, 3] = 0.3
+    meshes = {(0, st): _dense(static, 0.02) for st in ("start", "end")}
+    meshes.update({(1, "start"): _dense(panel, 0.015), (1, "end"): _dense(panel.copy().apply_transform(shift), 0.015)})
+    j = JointResult(part=1, type="prismatic", axis=(1.0, 0.0, 0.0), origin=(0.0, 0.0, 0.0),
+                    state_values={"start": 0.0, "end": 0.3}, transform=tuple(map(tuple, shift)))
+    _, (h,), _ = find_handles([j], meshes, "start", 1.3)
+    assert h.source == "far_edge" and np.allclose(h.approach, [0.0, 1.0, 0.0], atol=0.02)  # onto the front face
+    assert abs(h.axis[2]) > 0.99  # the fingers close along its long (vertical) side
+    _, (h,), _ = find_handles([j], meshes, "start", 1.3, HandleSettings(panel_frac=0.0))
+    assert h.source == "protrusion" and h.approach[0] < -0.99  # read as a plain slide: the end edge's stub

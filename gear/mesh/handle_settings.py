@@ -34,6 +34,11 @@ class HandleSettings:
     fusion smears a bar towards the face, most on the side the cameras hardly see)."""
     min_area_frac: float = 0.02
     """A handle's area must reach the square of this fraction of the part size (noise is smaller)."""
+    panel_frac: float = 0.08
+    """A sliding part thinner than this fraction of its middle extent, sliding within 20° of its plane, is a
+    panel (a sliding door): its handle is searched on its broad faces only. A drawer's box is several times
+    thicker (a 4 cm tray 40 cm deep is 0.1), and a drawer seen only by its front slides along the front's
+    normal."""
     edge_inset_frac: float = 0.02
     """A 'far_edge' grasp is set in from the part's free edge by this fraction of the part size."""
     free_share: float = 0.01

@@ -24,6 +24,8 @@ Handle, on the part's mesh in its closed state:
    the face's mid-height (set in from the edge), for a sliding part the centre of its front face (the
    largest free side: a drawer's front, a sliding panel's face); the fingers close along the face, not
    across its edge, so both pads rest on it.
+A sliding panel (``panel_frac``) is searched on its broad faces only: the face it slides toward is its thin
+end edge, which abuts the carcass when shut, and a track or a seam there reads as a protrusion.
 Every threshold is a fraction of the part's size (the diagonal of its robust bounds).
 """
 from __future__ import annotations
@@ -268,6 +270,21 @@ def far_edge_handle(mesh: trimesh.Trimesh, face: OuterFace, joint_type: str, axi
                 source="far_edge")
 
 
+def panel_normal(v: np.ndarray, joint: JointResult, s: HandleSettings) -> np.ndarray | None:
+    """[3] the thin direction of a part ``v`` [V, 3] that is a panel sliding in its own plane (thinner than
+    ``panel_frac`` of its middle extent, its slide within 20° of the plane; a drawer slides along its
+    front's normal), or None."""
+    if joint.type != "prismatic" or len(v) < 10:
+        return None
+    c = v - v.mean(0)
+    dirs = np.linalg.svd(c, full_matrices=False)[2]  # [3, 3] rows: principal directions, widest first
+    ext = [float(np.subtract(*np.quantile(c @ d, [0.99, 0.01]))) for d in dirs]
+    thin = dirs[2]
+    if ext[2] > s.panel_frac * ext[1] or abs(float(thin @ unit(np.asarray(joint.axis, np.float64)))) > np.sin(np.radians(20.0)):
+        return None
+    return thin
+
+
 def blocked(v: np.ndarray, static: np.ndarray, c: np.ndarray, tol: float) -> float:
     """Share of the ``static`` [S, 3] points in front of the part ``v`` [V, 3] along ``c``: beyond the part's
     extent by more than ``tol`` and within its outline seen along ``c``."""
@@ -325,7 +342,12 @@ def part_handle(mesh: trimesh.Trimesh, joint: JointResult, closed: str, static: 
     other = [k for k in joint.state_values if k != closed]
     opening = joint.state_values[other[0]] - joint.state_values[closed] if other else 1.0
     n0 = outward_direction(mesh.vertices, joint.type, joint.axis, joint.origin, opening or 1.0)
+    thin = panel_normal(np.asarray(mesh.vertices, np.float64), joint, s)
+    if thin is not None:  # a sliding panel: its handle is on a broad face, not on the end edge it slides to
+        n0 = thin
     faces = candidate_faces(mesh, joint, n0, static, s)
+    if thin is not None:
+        faces = [f for f in faces if abs(float(f.normal @ thin)) >= np.cos(np.radians(s.face_angle_deg))] or faces[:1]
     if len(faces[0].points) < 3:
         return None, {"source": None, "note": "no outer face found"}
     pts, area = evidence_points(mesh, extra)  # [V (+ P), 3], [V (+ P)]
