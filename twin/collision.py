@@ -5,8 +5,7 @@
 1. the cleaned part mesh (no decimation, no manifold re-meshing: both move the surface) is searched for
    thin planar panels, each fitted with a box (``twin.slabs``);
 2. a handle (``Part.handle``) keeps hulls of its own: the part of the protrusion in front of the outer
-   face, leaving the gap behind it free for fingers; a handle the mesh does not hold (found from the
-   part's surfels) gets a box of its measured size there;
+   face, leaving the gap behind it free for fingers (a handle found from the surfels alone: a box of its size);
 3. what neither explains is split into connected pieces; a piece whose convex hull lies on it within the
    plane tolerance is that hull; a closed piece is decomposed by CoACD (no manifold pre-processing, in a
    subprocess with a time limit; bisected when it fails, noted); an open piece (the usual leftover of a
@@ -127,9 +126,8 @@ def _slab_collision(m: trimesh.Trimesh, settings: ExportSettings, name: str, han
         log.warning(notes[-1])
         boxes = boxes[: max(0, cap - len(grip_hulls))]
     deadline = t0 + settings.coacd.time_limit_s
-    info: list[str] = []
-    if grip_hulls and not grip.any():
-        info.append(f"{name}: the handle is not in the mesh (found from the surfels): a box of its measured size")
+    info = [f"{name}: the handle is not in the mesh (found from the surfels): a box of its measured size"] \
+        if grip_hulls and not grip.any() else []
     rest = leftover_hulls(m, fit.leftover & ~grip, settings, cap - len(boxes) - len(grip_hulls), name, tol,
                           deadline, notes, info)
     hulls = boxes + grip_hulls + rest
@@ -186,17 +184,15 @@ def handle_hulls(m: trimesh.Trimesh, h: Handle, tol: float) -> tuple[np.ndarray,
 
 
 def measured_handle_box(h: Handle, frame: tuple, tol: float) -> list:
-    """[box hull] of the front half of a handle the mesh does not hold (found from the part's surfels: a
-    thin bar the fusion smoothed away), from its measured ``width`` x ``length`` x ``standoff`` in the
-    frame (approach ``a``, across ``x``, along ``y``); [] when it is too small to hold (a 'far_edge' grasp,
-    standoff 0). Without it the fingers would close on air."""
+    """[box] over the front half of a handle the mesh lacks (found from the surfels: a bar the fusion smoothed
+    away), of its measured width x length x standoff in ``frame`` (approach, across, along); [] when too
+    small ('far_edge': standoff 0). Without it the fingers would close on air."""
     a, x, y = frame
     depth = 0.5 * float(h.standoff)
     if depth < tol or h.width < 2 * tol or h.length < 2 * tol:
         return []
     T = np.eye(4)
-    T[:3, :3] = np.stack([x, y, a], 1)
-    T[:3, 3] = np.asarray(h.position, float) + 0.5 * depth * a  # from the site back to the handle's middle
+    T[:3, :3], T[:3, 3] = np.stack([x, y, a], 1), np.asarray(h.position, float) + 0.5 * depth * a
     return [trimesh.creation.box(extents=[float(h.width), float(h.length), depth], transform=T)]
 
 
