@@ -131,7 +131,8 @@ def panel_normal(v: np.ndarray, joint: JointResult, s: HandleSettings) -> np.nda
     dirs = np.linalg.svd(c, full_matrices=False)[2]  # [3, 3] rows: principal directions, widest first
     ext = [float(np.subtract(*np.quantile(c @ d, [0.99, 0.01]))) for d in dirs]
     thin = dirs[2]
-    if ext[2] > s.panel_frac * ext[1] or abs(float(thin @ unit(np.asarray(joint.axis, np.float64)))) > np.sin(np.radians(20.0)):
+    along = abs(float(thin @ unit(np.asarray(joint.axis, np.float64))))  # the slide's share off the plane
+    if ext[2] > s.panel_frac * ext[1] or along > np.sin(np.radians(20.0)):
         return None
     return thin
 

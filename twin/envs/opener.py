@@ -6,13 +6,13 @@ It reads the environment's state (a privileged expert, not a learned policy): th
 joint's axis and anchor and the hand's target.
 
 Phases: ``approach`` (to ``pregrasp`` in front of the handle, each finger ``finger_margin`` beyond half the
-handle's width), ``insert`` (to the environment's grasp point, ``grasp_depth`` x standoff into the handle, or until both pads
-touch the part: a handle-less face is pressed, not pushed shut),
-``close`` (fingers shut for ``close_time``; when they hold nothing of the part, up to ``regrasps`` times: open and
-insert ``regrasp_depth`` deeper), ``pull`` (each step the hand's target goes to where the held
-point, the TCP, would be with the joint at a reference that runs toward the target at ``hinge_speed`` /
-``slide_speed``, at most ``max_lead`` ahead: rotated about the hinge axis through its anchor, or moved
-along the slide axis; the hand turns about world z with the handle's approach direction).
+handle's width), ``insert`` (to the environment's grasp point, ``grasp_depth`` x standoff into the handle,
+or until both pads touch the part: a handle-less face is pressed, not pushed shut), ``close`` (fingers shut
+for ``close_time`` with the hand held where the insert ended; when they hold nothing of the part, up to
+``regrasps`` times: open and insert ``regrasp_depth`` deeper), ``pull`` (each step the hand's target goes to
+where the held point, the TCP, would be with the joint at a reference that runs toward the target at
+``hinge_speed`` / ``slide_speed``, at most ``max_lead`` ahead: rotated about the hinge axis through its
+anchor, or moved along the slide axis; the hand turns about world z with the handle's approach direction).
 """
 from __future__ import annotations
 
