@@ -161,18 +161,21 @@ def _side_directions(face: OuterFace, joint: JointResult) -> list[np.ndarray]:
 
 
 def candidate_faces(mesh: trimesh.Trimesh, joint: JointResult, n0: np.ndarray, static: np.ndarray,
-                    s: HandleSettings) -> list[OuterFace]:
+                    s: HandleSettings, sides: bool = True) -> list[OuterFace]:
     """The outer face along ``n0`` (turned round when the static body is in front of it and not behind),
-    then the part's other free sides that are real faces, larger first (see the module docstring)."""
+    then, with ``sides``, the part's other free sides that are real faces, larger first (see the module
+    docstring). A sliding panel gets no sides: they are its thin edges."""
     v = np.asarray(mesh.vertices, np.float64)  # [V, 3]
     tol = s.face_bin_frac * object_scale(v)
     if blocked(v, static, n0, tol) > max(blocked(v, static, -n0, tol), s.free_share):
         n0 = -n0
     first = outer_face(mesh, n0, s)
-    sides = _side_directions(first, joint)
-    ext = [float(np.ptp(v @ d)) for d in sides]
+    if not sides:
+        return [first]
+    dirs = _side_directions(first, joint)
+    ext = [float(np.ptp(v @ d)) for d in dirs]
     thick = float(np.ptp(v @ first.normal))
-    order = [(ext[1 - i] * thick, sg * d) for i, d in enumerate(sides) for sg in (1.0, -1.0)]
+    order = [(ext[1 - i] * thick, sg * d) for i, d in enumerate(dirs) for sg in (1.0, -1.0)]
     order.sort(key=lambda t: -t[0])
     faces = [first]
     for _, c in order:

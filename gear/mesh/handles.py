@@ -178,9 +178,7 @@ def part_handle(mesh: trimesh.Trimesh, joint: JointResult, closed: str, static: 
     thin = panel_normal(np.asarray(mesh.vertices, np.float64), joint, s)
     if thin is not None:  # a sliding panel: its handle is on a broad face, not on the end edge it slides to
         n0 = thin
-    faces = candidate_faces(mesh, joint, n0, static, s)
-    if thin is not None:
-        faces = [f for f in faces if abs(float(f.normal @ thin)) >= np.cos(np.radians(s.face_angle_deg))] or faces[:1]
+    faces = candidate_faces(mesh, joint, n0, static, s, sides=thin is None)
     if len(faces[0].points) < 3:
         return None, {"source": None, "note": "no outer face found"}
     pts, area = evidence_points(mesh, extra)  # [V (+ P), 3], [V (+ P)]
