@@ -211,3 +211,23 @@ def test_check_env_and_opener_on_a_built_cabinet_door():
     check_env(env.unwrapped)
     ok, info, _ = run_opener(env, seed=0)
     assert ok, info
+
+
+def test_the_opener_narrows_its_fingers_where_a_pad_would_land_on_the_worktop(tmp_path):
+    """A recessed grip 2.3 cm under the top edge of a counter's drawer (dev seed 6): fingers opened half the
+    grip's width plus the margin put the upper pad on the rail under the worktop, and the grasp never locked.
+    The opener narrows them until both pads land on the drawer, and pulls it open."""
+    from benchgen.families import make_random
+    from twin.envs import ArticulateEnv
+    from twin.envs.opener import HandleOpener, run_opener
+    from twin.export import export
+    from twin.settings import ExportSettings
+
+    folder = str(tmp_path / "counter")
+    export(make_random(6, "counter"), folder, ExportSettings(collision="components"))
+    env = ArticulateEnv(asset=folder, joint="u2_drawer_slide", target="open")
+    env.reset(seed=0)
+    policy = HandleOpener(env)
+    assert env.joint.half[0] <= policy.pad_clearance() < env.joint.half[0] + policy.s.finger_margin
+    ok, info, _ = run_opener(env, seed=0)
+    assert ok and info["grasped"]

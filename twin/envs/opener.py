@@ -6,7 +6,7 @@ It reads the environment's state (a privileged expert, not a learned policy): th
 joint's axis and anchor and the hand's target.
 
 Phases: ``approach`` (to ``pregrasp`` in front of the handle, each finger ``finger_margin`` beyond half the
-handle's width), ``insert`` (to the environment's grasp point, ``grasp_depth`` x standoff into the handle,
+handle's width, or less where a pad would land on another body than the part: ``pad_clearance``), ``insert`` (to the environment's grasp point, ``grasp_depth`` x standoff into the handle,
 or until both pads touch the part: a handle-less face is pressed, not pushed shut), ``close`` (fingers shut
 for ``close_time`` with the hand held where the insert ended; when they hold nothing of the part, up to
 ``regrasps`` times: open and insert ``regrasp_depth`` deeper), ``pull`` (each step the hand's target goes to
@@ -16,8 +16,10 @@ anchor, or moved along the slide axis; the hand turns about world z with the han
 """
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
+from twin.envs import gripper as grip
 from twin.envs.articulate import ArticulateEnv
 from twin.envs.settings import OpenerSettings
 
@@ -41,6 +43,7 @@ class HandleOpener:
 
     def reset(self) -> None:
         self.phase, self.phase_steps, self.q_ref, self.hold = "approach", 0, None, None
+        self.opening: float | None = None  # each finger's pre-shape travel (m), from pad_clearance on the first act
         self.regrasps, self.deeper = 0, 0.0  # tries so far, and how much deeper than the grasp point they go
 
     @property
@@ -59,9 +62,9 @@ class HandleOpener:
         rot = d.site_xmat[j.site].reshape(3, 3)  # [3, 3] handle frame: close, along, approach
         grasp = env.grasp_point()  # [3]
         tcp = d.site_xpos[env.scene.tcp]  # [3]
-        # pre-shape: each finger half the handle's width plus a margin out, so it clears neighbouring faces
-        opening = min(j.half[0] + s.finger_margin, env.settings.gripper.max_opening)
-        grip = 1.0 - 2.0 * opening / env.settings.gripper.max_opening
+        if self.opening is None:
+            self.opening = self.pad_clearance()
+        grip = 1.0 - 2.0 * self.opening / env.settings.gripper.max_opening
         if self.phase == "approach":
             goal = grasp - (s.pregrasp + env.settings.grasp_depth * 2.0 * j.half[2]) * rot[:, 2]
             self._advance(np.linalg.norm(tcp - goal) < s.settle_tol)
@@ -83,6 +86,47 @@ class HandleOpener:
         else:
             goal, grip = self._pull_goal(tcp.copy()), 1.0
         return self._action(goal, rot[:, 2], grip)
+
+    def pad_clearance(self) -> float:
+        """Each finger's pre-shape travel (m): half the handle's width plus ``finger_margin``, so the fingers
+        clear a handle that stands off the face, but no more than lets both pads land on the part itself. Rays
+        cast along the approach direction through each pad's centre and outer edge find what a pad would touch;
+        a handle close to the part's edge (a drawer just under a worktop, a door next to its neighbour) would
+        otherwise put a pad on the other body, and the grasp would never lock. Never less than half the
+        handle's width."""
+        env, s = self.env, self.s
+        m, d, j = env.scene.model, env.data, env.joint
+        rot = d.site_xmat[j.site].reshape(3, 3)  # [3, 3] handle frame: close, along, approach
+        pad = env.settings.gripper.finger_half[0]  # half the pad's thickness
+        part = int(m.jnt_bodyid[m.joint(j.name).id])
+        start = d.site_xpos[j.site] - s.pregrasp * rot[:, 2]  # [3] in front of the handle
+        opening = min(j.half[0] + s.finger_margin, env.settings.gripper.max_opening)
+        while opening > j.half[0]:
+            offsets = [side * (opening + f * pad) for side in (1.0, -1.0) for f in (1.0, 2.0)]
+            if all(self._first_body(start + o * rot[:, 0], rot[:, 2]) in (-1, part) for o in offsets):
+                break
+            opening -= 0.001
+        return max(opening, j.half[0])
+
+    def _first_body(self, point: np.ndarray, direction: np.ndarray) -> int:
+        """The movable part's body id if the first asset geom hit by a ray from ``point`` [3] along
+        ``direction`` [3] is on the part (or on a body fixed to it), the id of the body hit otherwise, or -1
+        for none. The gripper's own geoms are not in the way."""
+        m, d = self.env.scene.model, self.env.data
+        part = m.jnt_bodyid[m.joint(self.env.joint.name).id]
+        geom = np.zeros(1, np.int32)
+        for _ in range(8):  # step past the gripper's geoms
+            dist = mujoco.mj_ray(m, d, point, direction, None, 1, -1, geom)
+            if geom[0] < 0:
+                return -1
+            body = int(m.geom_bodyid[geom[0]])
+            if not m.body(body).name.startswith(grip.PREFIX):
+                chain = body
+                while chain > 0 and chain != part:
+                    chain = int(m.body_parentid[chain])
+                return part if chain == part else body
+            point = point + (dist + 1e-4) * direction
+        return -1
 
     def _pull_goal(self, grasp: np.ndarray) -> np.ndarray:
         """Where the held point (``grasp``: the TCP, fixed to the part once grasped) would be with the joint at
