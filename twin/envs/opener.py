@@ -6,7 +6,8 @@ It reads the environment's state (a privileged expert, not a learned policy): th
 joint's axis and anchor and the hand's target.
 
 Phases: ``approach`` (to ``pregrasp`` in front of the handle, each finger ``finger_margin`` beyond half the
-handle's width, or less where a pad would land on another body than the part: ``pad_clearance``), ``insert`` (to the environment's grasp point, ``grasp_depth`` x standoff into the handle,
+handle's width, or less where a pad would land on another body than the part: ``pad_clearance``),
+``insert`` (to the environment's grasp point, ``grasp_depth`` x standoff into the handle,
 or until both pads touch the part: a handle-less face is pressed, not pushed shut), ``close`` (fingers shut
 for ``close_time`` with the hand held where the insert ended; when they hold nothing of the part, up to
 ``regrasps`` times: open and insert ``regrasp_depth`` deeper), ``pull`` (each step the hand's target goes to
@@ -24,6 +25,8 @@ from twin.envs.articulate import ArticulateEnv
 from twin.envs.settings import OpenerSettings
 
 PHASES = ("approach", "insert", "close", "pull")
+CLEARANCE_STEP = 0.001
+"""How much narrower each try of ``HandleOpener.pad_clearance`` opens the fingers (m; the gripper is metric)."""
 
 
 def _signed_yaw(a: np.ndarray, b: np.ndarray) -> float:
@@ -105,7 +108,7 @@ class HandleOpener:
             offsets = [side * (opening + f * pad) for side in (1.0, -1.0) for f in (1.0, 2.0)]
             if all(self._first_body(start + o * rot[:, 0], rot[:, 2]) in (-1, part) for o in offsets):
                 break
-            opening -= 0.001
+            opening -= CLEARANCE_STEP
         return max(opening, j.half[0])
 
     def _first_body(self, point: np.ndarray, direction: np.ndarray) -> int:
@@ -113,7 +116,7 @@ class HandleOpener:
         ``direction`` [3] is on the part (or on a body fixed to it), the id of the body hit otherwise, or -1
         for none. The gripper's own geoms are not in the way."""
         m, d = self.env.scene.model, self.env.data
-        part = m.jnt_bodyid[m.joint(self.env.joint.name).id]
+        part = int(m.jnt_bodyid[m.joint(self.env.joint.name).id])
         geom = np.zeros(1, np.int32)
         for _ in range(8):  # step past the gripper's geoms
             dist = mujoco.mj_ray(m, d, point, direction, None, 1, -1, geom)
