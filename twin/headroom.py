@@ -48,7 +48,8 @@ def slide_headroom(axis: np.ndarray, part_pts: np.ndarray, base_pts: np.ndarray,
     return Headroom(upper, what) if upper > q_open else Headroom(q_open, "observed (no room beyond)")
 
 
-def _subtree(model, body: int) -> set[int]:
+def subtree(model, body: int) -> set[int]:
+    """Ids of ``body`` and every body below it in ``model``'s tree (what a joint on ``body`` moves)."""
     out = {body}
     for b in range(model.nbody):
         if b not in out and model.body_parentid[b] in out:
@@ -96,7 +97,7 @@ def hinge_headroom(mjcf_path: str, joint: str, q_open: float, diagonal: float, f
     model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
     data = mujoco.MjData(model)
     jid = model.joint(joint).id
-    moving = _subtree(model, int(model.jnt_bodyid[jid]))
+    moving = subtree(model, int(model.jnt_bodyid[jid]))
     pts = _mesh_points(model, moving)
     step, tol, zone = np.radians(s.sweep_step_deg), s.contact_tol * diagonal, s.hinge_zone * diagonal
     cap = max(np.radians(s.max_angle_deg), q_open)

@@ -23,6 +23,7 @@ import numpy as np
 from twin.envs import gripper as grip
 from twin.envs.articulate import ArticulateEnv
 from twin.envs.settings import OpenerSettings
+from twin.headroom import subtree
 
 PHASES = ("approach", "insert", "close", "pull")
 CLEARANCE_STEP = 0.001
@@ -101,22 +102,20 @@ class HandleOpener:
         m, d, j = env.scene.model, env.data, env.joint
         rot = d.site_xmat[j.site].reshape(3, 3)  # [3, 3] handle frame: close, along, approach
         pad = env.settings.gripper.finger_half[0]  # half the pad's thickness
-        part = int(m.jnt_bodyid[m.joint(j.name).id])
+        part = subtree(m, int(m.jnt_bodyid[m.joint(j.name).id])) | {-1}  # the part, bodies fixed to it; a miss
         start = d.site_xpos[j.site] - s.pregrasp * rot[:, 2]  # [3] in front of the handle
         opening = min(j.half[0] + s.finger_margin, env.settings.gripper.max_opening)
         while opening > j.half[0]:
             offsets = [side * (opening + f * pad) for side in (1.0, -1.0) for f in (1.0, 2.0)]
-            if all(self._first_body(start + o * rot[:, 0], rot[:, 2]) in (-1, part) for o in offsets):
+            if all(self._first_body(start + o * rot[:, 0], rot[:, 2]) in part for o in offsets):
                 break
             opening -= CLEARANCE_STEP
         return max(opening, j.half[0])
 
     def _first_body(self, point: np.ndarray, direction: np.ndarray) -> int:
-        """The movable part's body id if the first asset geom hit by a ray from ``point`` [3] along
-        ``direction`` [3] is on the part (or on a body fixed to it), the id of the body hit otherwise, or -1
-        for none. The gripper's own geoms are not in the way."""
+        """Id of the body of the first asset geom hit by a ray from ``point`` [3] along ``direction`` [3], or
+        -1 for none. The gripper's own geoms are not in the way."""
         m, d = self.env.scene.model, self.env.data
-        part = int(m.jnt_bodyid[m.joint(self.env.joint.name).id])
         geom = np.zeros(1, np.int32)
         for _ in range(8):  # step past the gripper's geoms
             dist = mujoco.mj_ray(m, d, point, direction, None, 1, -1, geom)
@@ -124,10 +123,7 @@ class HandleOpener:
                 return -1
             body = int(m.geom_bodyid[geom[0]])
             if not m.body(body).name.startswith(grip.PREFIX):
-                chain = body
-                while chain > 0 and chain != part:
-                    chain = int(m.body_parentid[chain])
-                return part if chain == part else body
+                return body
             point = point + (dist + 1e-4) * direction
         return -1
 
