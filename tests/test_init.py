@@ -324,7 +324,6 @@ def test_the_shorter_of_two_equal_motions_is_the_part(scale):
     assert select_parts([slide, pull], ident, centers, grid, off).parts[0].source == "slide onto the neighbour"
 
 
-
 @pytest.mark.parametrize("scale", [0.3, 3.0])
 def test_side_by_side_drawers_pulled_a_voxel_and_a_half_apart_are_two_parts(scale):
     """Two adjacent drawers whose pulls differ by 1.5 voxels are two parts (the EM, at the surfels'

@@ -125,7 +125,6 @@ def test_a_bar_that_fused_away_is_found_from_its_surfels():
     assert np.linalg.norm(np.subtract(h.position, _true_position(obj, 1, "start"))) < 0.01
 
 
-
 def test_a_sliding_panel_is_grasped_on_its_face_not_its_end_edge():
     """A panel slides in its own plane, so the face along its motion is its thin end edge; a stub of track
     there is no handle. With none on the broad face the grasp is the front face's centre."""
