@@ -141,7 +141,8 @@ class Joints:
     parts: list[PartResult]
     """Static body and movable parts (meshes not yet attached)."""
     evidence: dict
-    """coarse_init, num_parts_estimated, em, joint_residuals (and free_space_relabel when it ran)."""
+    """coarse_init, num_parts_estimated, em, joint_residuals (and free_space_relabel / unseen_relabel when
+    they ran)."""
     labels: np.ndarray
     """[N] part of each canonical surfel."""
     transforms: np.ndarray
@@ -176,8 +177,9 @@ def joints_stage(scene, g: list, init, em: EMOutput, s: EMSettings) -> Joints:
              for i in range(state.num_parts)]
     evidence = {"coarse_init": init.evidence, "num_parts_estimated": state.num_parts - 1,
                 "em": {**em.evidence["em"], "history": em.history}, "joint_residuals": residuals}
-    if "free_space_relabel" in em.evidence:
-        evidence["free_space_relabel"] = em.evidence["free_space_relabel"]
+    for key in ("free_space_relabel", "unseen_relabel"):
+        if key in em.evidence:
+            evidence[key] = em.evidence[key]
     return Joints(joints, parts, evidence, labels, np.stack(transforms))
 
 

@@ -1,5 +1,6 @@
 """gear.em.relabel: a surfel that its part's motion puts where the other state's cameras see through
-moves to the nearest part whose motion does not; correctly labelled surfels stay (at any scale)."""
+moves to the nearest part whose motion does not; correctly labelled surfels stay (at any scale). A hinged
+part's surfel that no motion shows takes the label of the nearest seen surfel."""
 import numpy as np
 import pytest
 import trimesh
@@ -37,3 +38,61 @@ def test_surfels_in_seen_through_space_move_to_the_part_that_explains_them(scale
     untouched = np.setdiff1d(np.arange(len(labels)), top2)
     assert (out[untouched] == truth[untouched]).mean() > 0.98, rec
     assert rec["moves"].get("1->2", 0) >= 0.9 * len(over_floor)
+
+
+def _door(z0: float, z1: float, step: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """Front (y = 0, seen) and back (y = 0.03, hidden) faces of a 1 m wide panel from z0 to z1: [P, 3] each."""
+    x, z = np.meshgrid(np.arange(0.0, 1.0, step), np.arange(z0, z1, step))
+    front = np.stack([x.ravel(), np.zeros(x.size), z.ravel()], 1)
+    return front, front + [0.0, 0.03, 0.0]
+
+
+def test_unseen_relabel_gives_a_hidden_face_the_label_of_its_own_seen_front():
+    """Two doors on one hinge line: the bottom door's hidden inside face carries the top door's label (what
+    the E-step's smoothness left there). Only the fronts are on the other state's depth, so the inside faces
+    have no evidence; each takes the label of the nearest seen surfel, its own front."""
+    from scipy.spatial import cKDTree
+
+    from gear.em.icp import DepthCloud
+    from gear.em.relabel import unseen_relabel
+
+    fa, ba = _door(0.0, 0.5)
+    fb, bb = _door(0.52, 1.0)
+    means = np.concatenate([fa, ba, fb, bb])
+    labels = np.concatenate([np.full(len(fa), 1), np.full(len(ba), 2), np.full(len(fb), 2), np.full(len(bb), 2)])
+    T = np.stack([np.eye(4)] * 3)  # the bottom door stays; the top door is seen 2 m higher in the other state
+    T[2, 2, 3] = 2.0
+    fronts = np.concatenate([fa, fb + T[2, :3, 3]])  # the other state sees only the fronts
+    cloud = DepthCloud(fronts, np.tile([0.0, -1.0, 0.0], (len(fronts), 1)), cKDTree(fronts), 0.02)
+    hinged = np.array([False, True, True])
+    out, rec = unseen_relabel(means, labels, T, cloud, radius=0.01, graph_radius=0.05, eligible=hinged)
+    assert (out[len(fa):len(fa) + len(ba)] == 1).all()  # the bottom door's inside face is the bottom door's
+    assert (out[len(fa) + len(ba):] == 2).all()  # the top door keeps its own
+    assert (out[:len(fa)] == 1).all() and rec["moves"] == {"2->1": len(ba)}
+    # a part that is not eligible (a drawer's box) keeps its labels, and gives none
+    out, rec = unseen_relabel(means, labels, T, cloud, 0.01, 0.05, np.array([False, True, False]))
+    assert (out == labels).all() and rec["relabelled"] == 0
+
+
+def test_a_few_stray_labels_on_a_hidden_face_do_not_claim_it():
+    """The same two doors, but three surfels of the bottom door's inside face are shown by the top door's
+    motion (stray depth points of the other state). They keep their label; the face around them still
+    follows the many seen surfels of its own front, not the nearest stray one."""
+    from scipy.spatial import cKDTree
+
+    from gear.em.icp import DepthCloud
+    from gear.em.relabel import unseen_relabel
+
+    fa, ba = _door(0.0, 0.5)
+    fb, bb = _door(0.52, 1.0)
+    means = np.concatenate([fa, ba, fb, bb])
+    labels = np.concatenate([np.full(len(fa), 1), np.full(len(ba), 2), np.full(len(fb), 2), np.full(len(bb), 2)])
+    T = np.stack([np.eye(4)] * 3)
+    T[2, 2, 3] = 2.0
+    stray = np.array([130, 600, 1000])  # indices into ba
+    fronts = np.concatenate([fa, fb + T[2, :3, 3], ba[stray] + T[2, :3, 3]])
+    cloud = DepthCloud(fronts, np.tile([0.0, -1.0, 0.0], (len(fronts), 1)), cKDTree(fronts), 0.02)
+    out, rec = unseen_relabel(means, labels, T, cloud, 0.01, 0.05, np.array([False, True, True]))
+    inside = out[len(fa):len(fa) + len(ba)]
+    assert (inside[stray] == 2).all()
+    assert (np.delete(inside, stray) == 1).mean() > 0.97, rec

@@ -77,13 +77,14 @@ def run_estep(surfels_fn, logits: torch.Tensor, dqs: torch.Tensor, train: tuple[
 
 
 def geometric_relabel(means: np.ndarray, labels: np.ndarray, transforms: np.ndarray, cloud: DepthCloud,
-                      scale: float, s: EMSettings) -> tuple[np.ndarray, int]:
+                      scale: float, s: EMSettings, normals: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """Hard labels [N] moved to the part whose motion (transforms [K+1, 4, 4]) brings a surfel (means
-    [N, 3]) closest to the other state's depth, when that part is within ``geometric.radius`` and beats
-    the current part by ``geometric.margin`` (both relative to ``scale``). Returns (labels, changed)."""
+    [N, 3], outward ``normals`` [N, 3] when known) closest to the other state's depth, facing the same
+    way, when that part is within ``geometric.radius`` and beats the current part by
+    ``geometric.margin`` (both relative to ``scale``). Returns (labels, changed)."""
     radius = match_radius(cloud, s.geometric.radius, scale)  # never below the data's resolution
     margin = max(s.geometric.margin * scale, 0.5 * cloud.spacing)
-    res = point_residuals(means, transforms, cloud, radius)  # [N, K+1]
+    res = point_residuals(means, transforms, cloud, radius, normals)  # [N, K+1]
     best = res.argmin(axis=1)
     cur = res[np.arange(len(labels)), labels]
     ok = (res.min(1) < 0.5 * radius) & (cur - res.min(1) > margin)

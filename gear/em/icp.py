@@ -206,16 +206,25 @@ def orient_normals(points: np.ndarray, normals: np.ndarray, cloud: DepthCloud) -
     return out
 
 
-def point_residuals(points: np.ndarray, transforms: np.ndarray, cloud: DepthCloud, radius: float) -> np.ndarray:
+def point_residuals(points: np.ndarray, transforms: np.ndarray, cloud: DepthCloud, radius: float,
+                    normals: np.ndarray | None = None, min_normal_dot: float = 0.5,
+                    point_to_point: bool = False) -> np.ndarray:
     """Point-to-plane distance of each point [N, 3] moved by each part's motion (transforms [K+1, 4, 4])
     to its nearest cloud point; ``radius`` where no cloud point lies within ``radius`` -> [N, K+1]
-    (the geometric E-step evidence)."""
+    (the geometric E-step evidence). With the points' outward ``normals`` [N, 3], a cloud point whose
+    normal, after the motion, disagrees (dot <= ``min_normal_dot``) is no match either: a panel's hidden
+    back face moved a little short of its true pose lands within reach of its own seen front, and without
+    the normals that reads as support for the wrong motion. ``point_to_point``: the distance to the
+    nearest cloud point itself, not to its tangent plane (a face across a hinge's axis, such as a door's
+    top, stays in its plane under any turn about that axis, so only this tells the turns apart)."""
     out = np.empty((len(points), len(transforms)))
     for k, T in enumerate(transforms):
         p = points @ T[:3, :3].T + T[:3, 3]
         d, idx = cloud.tree.query(p, distance_upper_bound=radius)
         ok = np.isfinite(d)
         j = np.where(ok, idx, 0)
-        plane = np.abs(((p - cloud.points[j]) * cloud.normals[j]).sum(-1))
-        out[:, k] = np.where(ok, np.minimum(plane, radius), radius)
+        if normals is not None:
+            ok &= ((normals @ T[:3, :3].T) * cloud.normals[j]).sum(-1) > min_normal_dot
+        dist = d if point_to_point else np.abs(((p - cloud.points[j]) * cloud.normals[j]).sum(-1))
+        out[:, k] = np.where(ok, np.minimum(dist, radius), radius)
     return out

@@ -11,9 +11,12 @@ runs ``PASSES`` on it, in this order, each recording its decision under its key:
 4. ``em`` (result.evidence): the selected model's joint types and rotation angles;
 5. ``free_space_relabel`` (result.evidence): a surfel that its part's motion puts in space the other
    state's cameras see through moves to the nearest part whose motion does not (gear.em.relabel);
-6. ``degraded``: a movable part left with under ``prune.min_surfels`` surfels is dropped (result.degraded).
+6. ``unseen_relabel`` (result.evidence): among two or more hinged parts, a surfel takes the part whose
+   motion decisively puts it on the other state's observed surface, and one that no motion shows is
+   re-read from the shown surfels around it along the surfel graph (gear.em.relabel);
+7. ``degraded``: a movable part left with under ``prune.min_surfels`` surfels is dropped (result.degraded).
 
-Passes 1-3 need the other state's depth (2-3 also the canonical state's), 5 the free-space views; a pass
+Passes 1-3 and 6 need the other state's depth (2-3 also the canonical state's), 5 the free-space views; a pass
 that does not apply records nothing.
 """
 from __future__ import annotations
@@ -30,7 +33,7 @@ from gear.em.dualquat import dq_from_matrix
 from gear.em.icp import match_radius, matched_residuals
 from gear.em.merge import merge_alike
 from gear.em.mstep import project_motions
-from gear.em.relabel import free_space_relabel
+from gear.em.relabel import free_space_relabel, unseen_relabel
 from gear.em.settings import EMSettings
 from gear.em.snap import snap_joints
 from gear.em.state import EMInputs, EMState, drop_part, keep_parts
@@ -52,6 +55,8 @@ class SelectionContext:
     """[N, 3] float64 canonical surfel centres."""
     spacing: float
     """Median surfel spacing (scene units): the merge's touch radius is a multiple of it."""
+    normals: np.ndarray | None
+    """[N, 3] outward surfel normals (None where the canonical depth was not there to orient them)."""
     src: tuple
     """ICP source: the canonical depth points [M, 3], normals [M, 3], index of the nearest surfel [M]."""
 
@@ -157,6 +162,20 @@ def relabel_free_space(ctx: SelectionContext, state: EMState):
     return state.with_labels(labels, s.logit_init), rec
 
 
+def relabel_unseen(ctx: SelectionContext, state: EMState):
+    """gear.em.relabel.unseen_relabel among the selected hinged parts (motions unchanged). Record: counts
+    of their unseen surfels and of those moved."""
+    s, cloud = ctx.s, ctx.inp.cloud_other
+    hinged = np.array([t == "revolute" for t in state.types], dtype=bool)  # [K+1]
+    if not s.unseen.enabled or cloud is None or hinged.sum() < 2:
+        return None  # fewer than two hinged parts: no label to choose between
+    labels, rec = unseen_relabel(ctx.means, state.labels.numpy(), state.transforms(), cloud,
+                                 match_radius(cloud, s.geometric.radius, ctx.inp.scale),
+                                 ctx.spacing * s.connectivity.radius, hinged,
+                                 max(s.geometric.margin * ctx.inp.scale, 0.5 * cloud.spacing), ctx.normals)
+    return state.with_labels(labels, s.logit_init), rec
+
+
 def drop_small_parts(ctx: SelectionContext, state: EMState):
     """Movable parts with fewer than ``prune.min_surfels`` surfels are dropped (their surfels become
     static). Record: one degradation note per dropped part."""
@@ -181,6 +200,7 @@ PASSES: tuple[Pass, ...] = (
     Pass("merged_after_snap", "selection", merge_after_snap),
     Pass("em", "evidence", record_model),
     Pass("free_space_relabel", "evidence", relabel_free_space),
+    Pass("unseen_relabel", "evidence", relabel_unseen),
     Pass("dropped_parts", "degraded", drop_small_parts),
 )
 """The selection passes, in the order they run."""

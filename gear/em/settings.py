@@ -166,6 +166,23 @@ class FreeSpaceSettings:
 
 
 @dataclass(frozen=True)
+class UnseenSettings:
+    """The unseen-surfel relabel of the selected iterate (gear.em.relabel.unseen_relabel)."""
+
+    enabled: bool = True
+    """On the selected iterate, with two or more hinged parts: a hinged part's surfel that one hinged
+    part's motion decisively puts on the other state's observed surface (facing the same way, nearer
+    than any other hinged part's motion by ``geometric.margin``) takes that part; one that none does
+    (hidden under every motion, such as a closed door's inside face, or on the strip along a hinge line
+    that two doors share, where their motions barely differ) is re-read from the shown surfels around it
+    along the surfel graph (the harmonic fixed point of the KNN prior, which the E-step's few iterations
+    reach only near the evidence). Hinged parts only: a door's hidden inside face lies a panel's
+    thickness from its seen front, but a drawer's hidden box reaches its depth behind its front, often
+    nearer another drawer's front, so its neighbours' labels would be wrong there. Static labels are
+    never touched or given."""
+
+
+@dataclass(frozen=True)
 class PruneSettings:
     """Movable parts that nothing supports are dropped after selection (their surfels become static)."""
 
@@ -227,5 +244,7 @@ class EMSettings:
     """Parts that touch and move alike are merged, during the EM and after the axis snap (``[em.merge]``)."""
     free_space: FreeSpaceSettings = field(default_factory=FreeSpaceSettings)
     """Selection pass: the free-space relabel (``[em.free_space]``)."""
+    unseen: UnseenSettings = field(default_factory=UnseenSettings)
+    """Selection pass: labels of surfels no motion shows, from the nearest seen ones (``[em.unseen]``)."""
     prune: PruneSettings = field(default_factory=PruneSettings)
     """Selection passes: unsupported and too small movable parts are dropped (``[em.prune]``)."""
