@@ -96,3 +96,30 @@ def test_a_few_stray_labels_on_a_hidden_face_do_not_claim_it():
     inside = out[len(fa):len(fa) + len(ba)]
     assert (inside[stray] == 2).all()
     assert (np.delete(inside, stray) == 1).mean() > 0.97, rec
+
+
+def test_a_surfel_one_motion_decisively_shows_takes_that_part():
+    """The bottom door's seen front, half of it labelled as the top door: the bottom door's motion puts it on
+    the other state's depth and the top door's does not, so it goes back to the bottom door. Where the two
+    motions agree to within the margin (a door edge both put on the depth), neither decides."""
+    from scipy.spatial import cKDTree
+
+    from gear.em.icp import DepthCloud
+    from gear.em.relabel import unseen_relabel
+
+    fa, _ = _door(0.0, 0.5)
+    fb, _ = _door(0.52, 1.0)
+    means = np.concatenate([fa, fb])
+    wrong = np.arange(len(fa)) % 2 == 0
+    labels = np.concatenate([np.where(wrong, 2, 1), np.full(len(fb), 2)])
+    T = np.stack([np.eye(4)] * 3)
+    T[2, 2, 3] = 2.0
+    fronts = np.concatenate([fa, fb + T[2, :3, 3]])
+    cloud = DepthCloud(fronts, np.tile([0.0, -1.0, 0.0], (len(fronts), 1)), cKDTree(fronts), 0.02)
+    out, rec = unseen_relabel(means, labels, T, cloud, 0.01, 0.05, np.array([False, True, True]))
+    assert (out[:len(fa)] == 1).all() and (out[len(fa):] == 2).all() and rec["moves"] == {"2->1": int(wrong.sum())}
+    # the top door 1 cm higher in the other state: a margin of 2 cm leaves both fronts undecided, so
+    # nothing is clamped and every label stays
+    T[2, 2, 3] = 0.01
+    out, rec = unseen_relabel(means, labels, T, cloud, 0.05, 0.05, np.array([False, True, True]), margin=0.02)
+    assert (out == labels).all()
