@@ -86,7 +86,7 @@ def _propagate(means: np.ndarray, labels: np.ndarray, eligible: np.ndarray, unse
     with every other eligible surfel clamped to its label: the fixed point of the KNN smoothness prior.
     Each unseen surfel takes the part that a random walk from it along the graph most likely reaches
     first, so a few stray labels among many others carry little weight (the nearest labelled surfel alone
-    would let each one claim a whole neighbourhood). ``prior`` (relative to a surfel's link count) keeps
+    would let each one claim a whole neighbourhood). ``prior`` (in links: each link weighs 1) keeps
     an unseen patch that no clamped surfel reaches at its own labels."""
     parts = np.flatnonzero(eligible)  # [E]
     nodes = np.flatnonzero(eligible[labels])  # [M] surfels of eligible parts
