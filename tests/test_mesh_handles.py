@@ -143,3 +143,19 @@ def test_a_sliding_panel_is_grasped_on_its_face_not_its_end_edge():
     assert abs(h.axis[2]) > 0.99  # the fingers close along its long (vertical) side
     _, (h,), _ = find_handles([j], meshes, "start", 1.3, HandleSettings(panel_frac=0.0))
     assert h.source == "protrusion" and h.approach[0] < -0.99  # read as a plain slide: the end edge's stub
+
+
+@pytest.mark.parametrize("head", [1, 2])
+def test_a_protrusion_whose_head_is_one_or_two_vertices_still_gets_a_frame(head):
+    """The bar's head (vertices standing off over ``top_frac`` of its height) can be one or two vertices
+    (a spike of the fused mesh): no in-face shape. The frame then comes from the whole protrusion, with
+    its fingers across its long side, instead of an IndexError that ends the build."""
+    from gear.mesh.handle_faces import OuterFace
+    from gear.mesh.handles import protrusion_handle
+    face = OuterFace(normal=np.array([0.0, -1.0, 0.0]), level=0.0, points=np.zeros((3, 3)), size=1.0, area=0.1)
+    bar = np.array([[x, -0.01, 0.0] for x in np.linspace(-0.05, 0.05, 4)])  # [4, 3] a few fused vertices
+    spike = np.array([[0.0, -0.03, 0.0], [0.001, -0.03, 0.0]])[:head]  # [head, 3] the head alone
+    f = protrusion_handle(np.r_[bar, spike], face)
+    assert np.all(np.isfinite(f["position"])) and np.allclose(f["approach"], [0.0, 1.0, 0.0])
+    assert abs(f["axis"][2]) > 0.99  # across the bar, which runs along x
+    assert f["length"] > 0.08 and f["standoff"] > 0.01

@@ -113,12 +113,15 @@ def protrusion(v: np.ndarray, v_area: np.ndarray, face: OuterFace,
 
 
 def protrusion_handle(v: np.ndarray, face: OuterFace, s: HandleSettings = HandleSettings()) -> dict:
-    """Grasp frame of the protrusion vertices ``v`` [M, 3] on ``face``: its top (standing off more than
-    ``top_frac`` of its height) gives the in-face centre, the bar direction (principal axis) and extents."""
+    """Grasp frame of the protrusion vertices ``v`` [M >= 3, 3] on ``face``: its top (standing off more than
+    ``top_frac`` of its height; the whole protrusion when that is under three vertices) gives the in-face
+    centre, the bar direction (principal axis) and extents."""
     n = face.normal
     dh = v @ n - face.level  # [M]
     standoff = float(np.quantile(dh, 0.95))
     top = v[dh >= s.top_frac * standoff]  # [T, 3] the bar / knob head, not the smear below it
+    if len(top) < 3:  # a head of one or two vertices (a spike of a small fused protrusion) has no in-face shape
+        top = v
     u, w = in_face_basis(n)
     uv = top @ np.stack([u, w], 1)  # [T, 2]
     lo, hi = np.quantile(uv, [0.02, 0.98], axis=0)
