@@ -280,20 +280,28 @@ def _attempt(strategy: str, scene, eff: Effective, work: str, final: str, obj_di
 
 
 def _attempts(scene, eff: Effective, tmp: str, final: str, obj_dir: str, urdf_name: str, prog: StageProgress,
-              t0: float) -> tuple[retry.Attempt, list[retry.Attempt]]:
+              t0: float) -> tuple[retry.Attempt, list[retry.Attempt], list[str]]:
     """The first attempt and, when its asset fails the check, the retries of ``BuildSettings.retry``; the
-    kept attempt's files end up in ``tmp``. Returns (kept, every attempt)."""
+    kept attempt's files end up in ``tmp``. Returns (kept, every attempt that made an asset, a note per
+    retry that broke)."""
     first = _attempt("first", scene, eff, tmp, final, obj_dir, urdf_name, prog)
-    attempts = [first]
+    attempts, broken = [first], []
     for k, (strategy, e) in enumerate(retry.plan(eff, first) if not first.report.passed else [], start=1):
         if not retry.fits(eff, strategy, first, time.perf_counter() - t0):
             log.info("retry %s skipped: it would pass the time cap of %.0f s", strategy, eff.build.retry_time_cap_s)
             continue
+        folder = retry.retry_folder(tmp, k, strategy)
         try:
-            attempts.append(_attempt(strategy, scene, e, retry.retry_folder(tmp, k, strategy), final, obj_dir,
-                                     urdf_name, prog, f"+{strategy}"))
+            attempts.append(_attempt(strategy, scene, e, folder, final, obj_dir, urdf_name, prog, f"+{strategy}"))
         except InputError as err:  # e.g. the reconstruction found fewer parts than asked for
             log.info("retry %s gave no asset: %s", strategy, err)
+            shutil.rmtree(folder, ignore_errors=True)
+            continue
+        except Exception as err:  # a bug in a stage: it must not cost the build the asset it already has
+            log.warning("retry %s broke; the earlier attempts stand", strategy, exc_info=True)
+            broken.append(f"retry {strategy} broke ({type(err).__name__}: {err}); the earlier attempts stand "
+                          "(traceback in build.log)")
+            shutil.rmtree(folder, ignore_errors=True)
             continue
         if attempts[-1].report.passed:
             break
@@ -304,7 +312,7 @@ def _attempts(scene, eff: Effective, tmp: str, final: str, obj_dir: str, urdf_na
     if kept is not first:
         retry.adopt(kept, tmp, urdf_name)
         kept = dataclasses.replace(kept, folder=tmp, rdir=os.path.join(tmp, "result"))
-    return kept, attempts
+    return kept, attempts, broken
 
 
 def run_build(obj_dir: str, out: str, eff: Effective, overwrite: bool, console) -> Outcome:
@@ -325,11 +333,11 @@ def run_build(obj_dir: str, out: str, eff: Effective, overwrite: bool, console) 
         pre = motion_precheck(scene, eff.build)
         prog.done("inputs", f"{sum(len(s.train) for s in scene.states)} train views, motion pre-check ok")
         with staged_dir(final, overwrite) as tmp, logs.log_file(os.path.join(tmp, "build.log")):
-            kept, attempts = _attempts(scene, eff, tmp, final, obj_dir, os.path.basename(out), prog, t0)
+            kept, attempts, broken = _attempts(scene, eff, tmp, final, obj_dir, os.path.basename(out), prog, t0)
             result, paths, report = kept.result, kept.paths, kept.report
             prog.start("report", "report.html")
             degraded = list(dict.fromkeys(eff.run.get("notes", []) + list(result.degraded)
-                                          + list(paths.report.degraded)))
+                                          + list(paths.report.degraded) + broken))
             timings = {**prog.timings, "total_before_report": time.perf_counter() - t0}
             outcome = Outcome(final, os.path.join(final, os.path.basename(out)), report.passed,
                               [f"{c.group}:{c.name} {c.detail}".strip() for c in report.failures], timings, degraded,

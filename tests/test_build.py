@@ -288,6 +288,36 @@ def test_a_failed_check_is_retried_and_the_verdict_stays_honest(built, tmp_path,
     assert leftovers(str(tmp_path)) == []
 
 
+def test_a_retry_that_breaks_keeps_the_first_asset_and_says_so(built, tmp_path, monkeypatch):
+    """A retry that raises (a bug in a stage, not unusable input) must not cost the build the asset its
+    first attempt made: the first asset is kept, still FAILED, and build.json and report.html name the
+    broken retry and its error."""
+    import gear_twin.build
+
+    scene, out, _ = built
+    replay = _replay(os.path.join(out, "result"))
+    tries = []
+
+    def flaky(scene, settings, num_parts=None, out_dir=None, progress=None):
+        tries.append(out_dir)
+        if len(tries) > 1:
+            raise IndexError("index 1 is out of bounds for axis 0 with size 1")
+        return replay(scene, settings, num_parts, out_dir, progress)
+
+    monkeypatch.setattr(gear_twin.build, "reconstruct", flaky)
+    res = invoke(build_args(scene, str(tmp_path / "o"), "--set", "check.observed.iou_min=1.01",
+                            "--set", "build.retry=budget"))
+    info = json.load(open(tmp_path / "o" / "build.json"))
+    assert res.exit_code == 1, res.output
+    assert len(tries) == 2 and [a["strategy"] for a in info["attempts"]] == ["first"]
+    assert info["status"] == "failed" and (tmp_path / "o" / "asset.urdf").is_file()
+    (note,) = [d for d in info["degraded"] if "retry budget" in d]
+    assert "IndexError" in note and "index 1 is out of bounds" in note
+    assert "retry budget" in (tmp_path / "o" / "report.html").read_text()
+    assert not [f for f in os.listdir(tmp_path / "o") if f.startswith(".attempt")]
+    assert leftovers(str(tmp_path)) == []
+
+
 def test_failed_export_checks_alone_start_no_retry(built, tmp_path, monkeypatch):
     """Collision offsets, masses and dynamics come out the same from any reconstruction: when only the
     'interaction' rows fail, the build reports FAILED after one attempt."""
