@@ -27,3 +27,16 @@ def test_summary_counts_success_and_both_agreements():
     assert s["median_axis_ang"] == pytest.approx(0.01) and s["median_build_s_5plus"] == 500.0
     rows.append(_row("e", "counter", 5, 6, False, "PASS", "PASS"))
     assert summary(rows)["check_passed_wrong_count"] == ["e"]
+
+
+def test_the_title_names_the_split_or_the_given_folders():
+    """suite.md's title says which objects it scored: a split, or capture folders given with --objects (not
+    the dev split a bare default would name)."""
+    from gear_twin.bench.options import SuiteOptions
+    from gear_twin.bench.tables import suite_markdown
+
+    rows = [_row("a", "lid", 1, 1, True, "PASS", "PASS")]
+    s = summary(rows)
+    assert suite_markdown(rows, s, SuiteOptions(split="test")).startswith("# gear-twin bench suite: test split, 1 ")
+    title = suite_markdown(rows, s, SuiteOptions(objects=("data/fridge",))).splitlines()[0]
+    assert "given capture folders" in title and "split" not in title

@@ -82,7 +82,8 @@ def object_table(rows: list[dict]) -> list[str]:
 
 def suite_markdown(rows: list[dict], s: dict, options) -> str:
     """suite.md: the summary, per family, then per object."""
-    L = [f"# gear-twin bench suite: {options.split} split, {s['objects']} objects, noise {options.noise}, "
+    source = "given capture folders" if options.objects else f"{options.split} split"
+    L = [f"# gear-twin bench suite: {source}, {s['objects']} objects, noise {options.noise}, "
          f"preset {options.preset}", "",
          "| measure | value |", "|---|--:|",
          f"| success, all scored | {_f(s['success'], 1)} % of {s['scored']} |",
