@@ -172,7 +172,8 @@ class UnseenSettings:
     enabled: bool = True
     """On the selected iterate, with two or more hinged parts: a hinged part's surfel that one hinged
     part's motion decisively puts on the other state's observed surface (facing the same way, nearer
-    than any other hinged part's motion by ``geometric.margin``) takes that part; one that none does
+    than under any other hinged part's motion by a margin: the larger of ``geometric.margin`` x the
+    object's scale and half the other state's cloud spacing) takes that part; one that none does
     (hidden under every motion, such as a closed door's inside face, or on the strip along a hinge line
     that two doors share, where their motions barely differ) is re-read from the shown surfels around it
     along the surfel graph (the harmonic fixed point of the KNN prior, which the E-step's few iterations
@@ -245,6 +246,6 @@ class EMSettings:
     free_space: FreeSpaceSettings = field(default_factory=FreeSpaceSettings)
     """Selection pass: the free-space relabel (``[em.free_space]``)."""
     unseen: UnseenSettings = field(default_factory=UnseenSettings)
-    """Selection pass: labels of surfels no motion shows, from the nearest seen ones (``[em.unseen]``)."""
+    """Selection pass: labels of surfels no motion shows, re-read from the shown ones around them (``[em.unseen]``)."""
     prune: PruneSettings = field(default_factory=PruneSettings)
     """Selection passes: unsupported and too small movable parts are dropped (``[em.prune]``)."""
