@@ -39,9 +39,14 @@ def free_space_relabel(means: np.ndarray, labels: np.ndarray, transforms: np.nda
         best = dist.argmin(1)
         ok = np.isfinite(dist[np.arange(len(bad)), best])
         out[bad[ok]] = best[ok]
-    moves = {f"{a}->{b}": int(((labels == a) & (out == b)).sum()) for a in range(K1) for b in range(K1)
-             if a != b and ((labels == a) & (out == b)).any()}
-    return out, {"seen_through": int(len(bad)), "relabelled": int((out != labels).sum()), "moves": moves}
+    return out, {"seen_through": int(len(bad)), **_transitions(labels, out, K1)}
+
+
+def _transitions(before: np.ndarray, after: np.ndarray, parts: int) -> dict:
+    """The record of a relabel: surfels relabelled, and how many went from part a to part b ('a->b')."""
+    moves = {f"{a}->{b}": int(((before == a) & (after == b)).sum()) for a in range(parts) for b in range(parts)
+             if a != b and ((before == a) & (after == b)).any()}
+    return {"relabelled": int((after != before).sum()), "moves": moves}
 
 
 def unseen_relabel(means: np.ndarray, labels: np.ndarray, transforms: np.ndarray, cloud: DepthCloud,
@@ -74,9 +79,7 @@ def unseen_relabel(means: np.ndarray, labels: np.ndarray, transforms: np.ndarray
     out = given
     if seen.any() and unseen.any():
         out = _propagate(means, given, eligible, unseen, graph_radius)
-    moves = {f"{a}->{b}": int(((labels == a) & (out == b)).sum()) for a in range(len(transforms))
-             for b in range(len(transforms)) if a != b and ((labels == a) & (out == b)).any()}
-    return out, {"unseen": int(unseen.sum()), "relabelled": int((out != labels).sum()), "moves": moves}
+    return out, {"unseen": int(unseen.sum()), **_transitions(labels, out, len(transforms))}
 
 
 def _propagate(means: np.ndarray, labels: np.ndarray, eligible: np.ndarray, unseen: np.ndarray,
@@ -99,10 +102,10 @@ def _propagate(means: np.ndarray, labels: np.ndarray, eligible: np.ndarray, unse
     u = local[np.flatnonzero(unseen)]  # [U] unknowns
     c = np.setdiff1d(np.arange(m), u)  # [C] clamped
     onehot = (labels[nodes][:, None] == parts[None, :]).astype(np.float64)  # [M, E]
-    a_uu = adj[u][:, u]
-    deg = np.asarray(adj[u].sum(1)).ravel() + prior  # [U]
-    system = (diags(deg) - a_uu).tocsc()
-    rhs = adj[u][:, c] @ onehot[c] + prior * onehot[u]  # [U, E]
+    adj_u = adj[u]  # [U, M] links of the unknowns
+    deg = np.asarray(adj_u.sum(1)).ravel() + prior  # [U]
+    system = (diags(deg) - adj_u[:, u]).tocsc()
+    rhs = adj_u[:, c] @ onehot[c] + prior * onehot[u]  # [U, E]
     solve = factorized(system)
     f = np.stack([solve(rhs[:, e]) for e in range(len(parts))], 1)  # [U, E]
     out = labels.copy()

@@ -121,8 +121,8 @@ class _Loop:
     """[N, 3] float64 surfel centres."""
     spacing: float
     """Median surfel spacing."""
-    normals: np.ndarray
-    """[N, 3] float64 surfel normals, oriented outwards where the canonical depth is known."""
+    normals: np.ndarray | None
+    """[N, 3] float64 surfel normals oriented outwards (None without the canonical depth to orient them)."""
     src: tuple
     """ICP source (points [M, 3], normals [M, 3], surfel index [M]), fixed for the whole run."""
 
@@ -185,8 +185,7 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
         angles = angles or chosen_angles
     chosen = EMState(chosen.logits, project_motions(chosen.dqs, chosen.types), chosen.types, angles)
     sel = {"criterion": "held-out render loss (test views)", "checkpoints": checks.records, "chosen": index}
-    ctx = SelectionContext(inp, s, loop.app.surfels(), loop.means, loop.spacing,
-                           loop.normals if inp.cloud_canonical is not None else None, loop.src)
+    ctx = SelectionContext(inp, s, loop.app.surfels(), loop.means, loop.spacing, loop.normals, loop.src)
     out = select(ctx, chosen)
     return EMOutput(out.state, {**sel, **out.selection}, out.evidence, history, out.degraded)
 
@@ -202,7 +201,8 @@ def _setup(inp: EMInputs, s: EMSettings) -> _Loop:
     if inp.cloud_canonical is not None:
         normals = orient_normals(means, normals, inp.cloud_canonical)
     src = _icp_source(inp, means, normals, s)  # the ICP / depth-test points, fixed for the whole run
-    return _Loop(inp, s, app, gen, neighbors, means=means, spacing=spacing, normals=normals, src=src)
+    outward = normals if inp.cloud_canonical is not None else None
+    return _Loop(inp, s, app, gen, neighbors, means=means, spacing=spacing, normals=outward, src=src)
 
 
 def _boost(types: tuple, s: EMSettings) -> torch.Tensor:
@@ -215,7 +215,7 @@ def _e_phase(loop: _Loop, state: EMState, train, length: int, rec: dict) -> tupl
     s, inp = loop.s, loop.inp
     if s.geometric.enabled and inp.cloud_other is not None:
         new, changed = geometric_relabel(loop.means, state.labels.numpy(), state.transforms(), inp.cloud_other,
-                                         inp.scale, s, loop.normals if inp.cloud_canonical is not None else None)
+                                         inp.scale, s, loop.normals)
         rec["geometric_relabelled"] = changed
         if changed:
             state = state.with_labels(new, s.logit_init)
