@@ -115,10 +115,12 @@ def depth_views(scene, init) -> tuple[DepthViews, DepthViews]:
                  for st in (scene.states[c], scene.states[1 - c]))
 
 
-def em_stage(scene, g: list, init, s: EMSettings, say, views: tuple | None = None) -> tuple[EMOutput, EMPrep]:
+def em_stage(scene, g: list, init, s: EMSettings, say, views: tuple | None = None,
+             num_parts: int | None = None) -> tuple[EMOutput, EMPrep]:
     """Prepare views/regions/depth and run the EM schedule and the selection passes on the canonical
-    surfels; ``views`` (``depth_views``) enable the free-space relabel. Returns (EM output, its prepared
-    inputs); the degradations are ``prep.notes`` then ``em.notes``."""
+    surfels; ``views`` (``depth_views``) enable the free-space relabel; ``num_parts`` (K when given) caps
+    the parts the split pass may add. Returns (EM output, its prepared inputs); the degradations are
+    ``prep.notes`` then ``em.notes``."""
     c = init.canonical
     surf = g[c].detach()
     scale = object_scale(surf.means.numpy())
@@ -126,7 +128,7 @@ def em_stage(scene, g: list, init, s: EMSettings, say, views: tuple | None = Non
     T = np.concatenate([np.eye(4)[None], np.asarray(init.transforms, dtype=np.float64).reshape(-1, 4, 4)])
     inp = EMInputs(surf, torch.as_tensor(np.asarray(init.labels), dtype=torch.long), T, prep.train_at, prep.test,
                    prep.cloud_other, scale, prep.cloud_canonical, (None,) + tuple(init.joint_types),
-                   views[1] if views is not None else None)
+                   views[1] if views is not None else None, num_parts)
     say(f"EM ({s.schedule}) on {len(surf)} canonical surfels, {T.shape[0] - 1} movable part(s)")
     return run_em(inp, s, progress=say), prep
 
@@ -295,7 +297,7 @@ def reconstruct(scene, settings: PipelineSettings, num_parts: int | None = None,
     need_views = settings.em.free_space.enabled or settings.mesh.complete_prismatic
     views = depth_views(scene, init) if need_views else None
     with timer("em"):
-        em, prep = em_stage(scene, g, init, settings.em, say, views)
+        em, prep = em_stage(scene, g, init, settings.em, say, views, num_parts)
     degraded += prep.notes + em.notes
     jt = joints_stage(scene, g, init, em, settings.em)
     with timer("meshes"):

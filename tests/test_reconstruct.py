@@ -108,3 +108,38 @@ def test_three_drawer_stack_end_to_end(tmp_path_factory):
         assert rec["status"] == "matched" and rec["axis_ang"] < 1.0
         p, g = abs(pred[rec["pred"]].motion), abs(truth[rec["gt"]].motion)
         assert abs(p - g) < 0.05 * g
+
+
+def test_two_drawers_pulled_nearly_alike_are_two_parts(tmp_path_factory):
+    """The same chest with its lower two drawers pulled 15 and 16 cm (1 cm apart: under a coarse-init
+    voxel, so the init takes them as one part): the split along the joint (gear.em.split) makes them two,
+    each pull within 3 mm (truth read here, in the test only)."""
+    import dataclasses
+
+    from benchgen.families import make_random
+    from benchgen.synth import SynthSettings, synthesize
+    from gear.io import load_scene
+    from gear.io.gt import load_gt
+    from gear.metrics import JointMotion, match_joints
+    from gear.reconstruct import reconstruct
+    from gear_twin.build import pipeline_settings
+
+    data = str(tmp_path_factory.mktemp("rec") / "drawers3_alike")
+    obj = make_random(13, "drawer_stack", drawers=3, columns=1, still_prob=0.0)
+    pulls = {"drawer_1_slide": 0.15, "drawer_2_slide": 0.16}
+    obj = dataclasses.replace(obj, joints=tuple(
+        dataclasses.replace(j, state_values={**j.state_values, "end": j.state_values["start"] + pulls[j.name]})
+        if j.name in pulls else j for j in obj.joints))
+    synthesize(obj, data, SynthSettings(views=24, test_views=2, res=128, seed=13))
+    fast = {"recon": {"iterations": 40}, "em": {"iterations": 30, "alternate_every": 10, "classify_at": 10,
+                                                "resolution_scale": 1.0, "test_views": 2},
+            "mesh": {"voxel_frac": 0.012, "sdf_trunc_frac": 0.04, "max_views": 6, "resolution_scale": 1.0}}
+    result, _ = reconstruct(load_scene(data), pipeline_settings("fast", fast, seed=0))
+    assert [j.type for j in result.joints] == ["prismatic"] * 3, result.selection.get("split")
+    assert any(r["split"] for r in result.selection["split"])
+    other = next(st for st in result.joints[0].state_values if st != result.canonical_state)
+    pred = [JointMotion(j.type, np.array(j.axis), np.array(j.origin), j.state_values[other]) for j in result.joints]
+    truth = [JointMotion(j.type, np.array(j.axis), np.array(j.origin), j.end - j.start) for j in load_gt(data).joints]
+    for rec in match_joints(pred, truth):
+        assert rec["status"] == "matched" and rec["axis_ang"] < 1.0
+        assert abs(abs(pred[rec["pred"]].motion) - abs(truth[rec["gt"]].motion)) < 0.003

@@ -8,19 +8,22 @@ runs ``PASSES`` on it, in this order, each recording its decision under its key:
 2. ``axis_snap`` (result.selection): joint axes aligned with the static body's frame where the depth and
    the held-out views agree (gear.em.snap);
 3. ``merged_after_snap`` (result.selection): parts that the snap put on one joint are merged (gear.em.merge);
-4. ``em`` (result.evidence): the selected model's joint types and rotation angles;
-5. ``free_space_relabel`` (result.evidence): a surfel that its part's motion puts in space the other
+4. ``split`` (result.selection): a part holding two bodies that moved by different amounts along its joint
+   (drawers pulled nearly alike, doors on one hinge line opened nearly alike) becomes two (gear.em.split);
+5. ``em`` (result.evidence): the selected model's joint types and rotation angles;
+6. ``free_space_relabel`` (result.evidence): a surfel that its part's motion puts in space the other
    state's cameras see through moves to the nearest part whose motion does not (gear.em.relabel);
-6. ``unseen_relabel`` (result.evidence): among two or more hinged parts, a surfel takes the part whose
+7. ``unseen_relabel`` (result.evidence): among two or more hinged parts, a surfel takes the part whose
    motion decisively puts it on the other state's observed surface, and one that no motion shows is
    re-read from the shown surfels around it along the surfel graph (gear.em.relabel);
-7. ``degraded``: a movable part left with under ``prune.min_surfels`` surfels is dropped (result.degraded).
+8. ``degraded``: a movable part left with under ``prune.min_surfels`` surfels is dropped (result.degraded).
 
-Passes 1-3 and 6 need the other state's depth (2-3 also the canonical state's), 5 the free-space views; a pass
+Passes 1-4 and 7 need the other state's depth (2-3 also the canonical state's), 6 the free-space views; a pass
 that does not apply records nothing.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass, field
 from typing import Callable, Literal
@@ -36,7 +39,9 @@ from gear.em.mstep import project_motions
 from gear.em.relabel import free_space_relabel, unseen_relabel
 from gear.em.settings import EMSettings
 from gear.em.snap import snap_joints
+from gear.em.split import split_parts
 from gear.em.state import EMInputs, EMState, drop_part, keep_parts
+from gear.maths import rotation_angle
 
 log = logging.getLogger(__name__)
 
@@ -146,6 +151,34 @@ def merge_after_snap(ctx: SelectionContext, state: EMState):
     return merge_alike(state, ctx.means, ctx.spacing, ctx.src, ctx.inp.cloud_other, ctx.inp.scale, ctx.s)
 
 
+def split_along_joints(ctx: SelectionContext, state: EMState):
+    """gear.em.split: a part holding two bodies moved by different amounts along its joint becomes two (never
+    beyond a K the caller gave). Record: one entry per part tested (costs, separation, held-out losses, the
+    decision)."""
+    inp, s, dtype = ctx.inp, ctx.s, state.dqs.dtype
+    if not s.split.enabled or inp.cloud_other is None or state.num_parts < 2:
+        return None
+
+    def heldout(labels: np.ndarray, T: np.ndarray) -> float:
+        q = dq_from_matrix(torch.from_numpy(T)).to(dtype)
+        return heldout_loss(ctx.surfels, torch.from_numpy(labels).long(), q, inp.test,
+                            include_state0=s.appearance.train)
+
+    room = s.split.max_new if inp.num_parts is None else min(s.split.max_new, inp.num_parts - (state.num_parts - 1))
+    if room <= 0:
+        return None  # K was given and is reached
+    labels, T, types, rec = split_parts(ctx.means, state.labels.numpy(), state.transforms(), state.types, ctx.src,
+                                        inp.cloud_other, inp.scale, dataclasses.replace(s.split, max_new=room),
+                                        heldout)
+    if len(types) == state.num_parts:
+        return state, rec
+    angles = list(state.angles)
+    if angles:  # the new parts' rotation angles, as the classification records them
+        angles += [float(np.degrees(rotation_angle(T[k]))) for k in range(state.num_parts, len(types))]
+    dqs = project_motions(dq_from_matrix(torch.from_numpy(T)).to(dtype), types)
+    return EMState(state.logits, dqs, types, angles).with_labels(labels, s.logit_init), rec
+
+
 def record_model(ctx: SelectionContext, state: EMState):
     """The selected model's joint types and rotation angles (before the label passes)."""
     return state, {"rotation_deg": state.angles, "joint_types": list(state.types)}
@@ -198,6 +231,7 @@ PASSES: tuple[Pass, ...] = (
     Pass("pruned", "selection", prune_unsupported),
     Pass("axis_snap", "selection", snap_axes),
     Pass("merged_after_snap", "selection", merge_after_snap),
+    Pass("split", "selection", split_along_joints),
     Pass("em", "evidence", record_model),
     Pass("free_space_relabel", "evidence", relabel_free_space),
     Pass("unseen_relabel", "evidence", relabel_unseen),

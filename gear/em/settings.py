@@ -184,6 +184,45 @@ class UnseenSettings:
 
 
 @dataclass(frozen=True)
+class SplitSettings:
+    """One movable part that holds two bodies moved by different amounts along one joint is split
+    (gear.em.split)."""
+
+    enabled: bool = True
+    """On the selected iterate, every movable part is tested for two bodies that moved along its joint
+    by different amounts (drawers pulled nearly alike, doors on one hinge line opened nearly alike)."""
+    radius: float = 0.02
+    """Correspondence radius of the test's fits, relative to the bounding diagonal (never below 3x the
+    other state's point spacing)."""
+    neighbors: int = 8
+    """Neighbours per depth point in the graph that smooths the residuals and grows the pieces."""
+    seed_sigma: float = 1.0
+    """A piece is seeded where the neighbourhood mean of the signed residual passes this many times the
+    residuals' spread about their neighbourhood means (robust, per part), on either side."""
+    rounds: int = 2
+    """After the first fit, this many rounds of: every depth point of the part to the piece whose motion
+    fits it better by more than ``seed_sigma`` x the residual spread (grown along the graph where neither
+    does), then each piece's amount refit."""
+    scan: float = 0.1
+    """Where no two opposite offsets seed pieces (the part's motion fits one body), steps along the joint
+    are scanned up to this fraction of the bounding diagonal of displacement at the part's farthest point,
+    for another body that fits at another step ..."""
+    scan_steps: int = 30
+    """... in this many steps each way."""
+    min_seed: float = 0.03
+    """Each seed region must hold at least this share of the part's depth points."""
+    min_share: float = 0.1
+    """Each piece must hold at least this share of the part's depth points."""
+    improve: float = 0.3
+    """The pieces' motions must lower the part's mean absolute residual by at least this fraction."""
+    separation: float = 3.0
+    """... and move the part's points apart by at least this many times the pieces' mean residual (RMS
+    distance between the two motions' images of the part's points)."""
+    max_new: int = 6
+    """At most this many parts are added by splits."""
+
+
+@dataclass(frozen=True)
 class PruneSettings:
     """Movable parts that nothing supports are dropped after selection (their surfels become static)."""
 
@@ -247,5 +286,8 @@ class EMSettings:
     """Selection pass: the free-space relabel (``[em.free_space]``)."""
     unseen: UnseenSettings = field(default_factory=UnseenSettings)
     """Selection pass: labels of surfels no motion shows, re-read from the shown ones around them (``[em.unseen]``)."""
+    split: SplitSettings = field(default_factory=SplitSettings)
+    """Selection pass: a part holding two bodies moved by different amounts along its joint is split
+    (``[em.split]``)."""
     prune: PruneSettings = field(default_factory=PruneSettings)
     """Selection passes: unsupported and too small movable parts are dropped (``[em.prune]``)."""

@@ -40,6 +40,8 @@ class EMInputs:
     free_space: DepthViews | None = None
     """The other state's train depth as free-space queries (gear.freespace): enables the free-space
     relabel of the selected iterate; None skips it."""
+    num_parts: int | None = None
+    """K when the caller gave it (``--num-parts``): the split pass adds no part beyond it."""
 
 
 @dataclass(frozen=True)
