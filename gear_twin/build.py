@@ -72,8 +72,8 @@ class BuildSettings:
     """When the asset fails its check, build again with these strategies, in order, until one passes
     (gear_twin.retry): 'fewer_parts' drops the weakest movable part (the coarse init's next-best model,
     K - 1 parts; skipped with --num-parts or one part), 'budget' doubles the fit and EM iterations. The
-    asset kept is the first attempt that passes, else the one with the fewest failed checks; build.json
-    lists every attempt. Empty = never retry."""
+    asset kept is the first attempt that passes, else the one that matches the capture best
+    (gear_twin.retry.best); build.json lists every attempt. Empty = never retry."""
     retry_time_cap_s: float = 900.0
     """A retry starts only if the build's wall time so far plus the expected time of the retry (the first
     attempt's, twice that for 'budget') stays within this many seconds."""

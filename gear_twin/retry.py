@@ -1,6 +1,6 @@
 """A build that uses its own check: when the first asset fails, build again with the next strategy and keep
 the attempt the check likes best. The verdict stays honest: the asset kept is the first attempt that
-passes, else the one that reproduces the capture best, then with the fewest failed checks (``best``;
+passes, else the one that reproduces the capture best, then with the lowest held-out render loss (``best``;
 still marked FAILED), and build.json lists every attempt with its parts, verdict and time. Ground truth
 is never read.
 
@@ -47,6 +47,7 @@ class Attempt:
                 "joint_types": [j.type for j in self.result.joints], "passed": bool(self.report.passed),
                 "failed_checks": len(self.report.failures),
                 "failures": [f"{c.group}:{c.name} {c.detail}".strip() for c in self.report.failures][:10],
+                "heldout_loss": None if heldout(self) == float("inf") else heldout(self),
                 "seconds": round(self.seconds, 1)}
 
 
@@ -71,15 +72,27 @@ def expected_seconds(strategy: str, first: Attempt) -> float:
     return first.seconds * (2.0 if strategy == "budget" else 1.0)
 
 
+def heldout(attempt: Attempt) -> float:
+    """The held-out render loss of an attempt's final model (``result.selection['heldout_final']``), inf
+    where it was not recorded."""
+    sel = getattr(attempt.result, "selection", None) or {}
+    x = sel.get("heldout_final")
+    return float(x) if x is not None else float("inf")
+
+
 def best(attempts: list[Attempt]) -> Attempt:
     """The first attempt that passed, else the one with the fewest failed ``observed`` checks (renders
-    against the capture), then the fewest failed checks, the earliest on a tie. A model that does not
-    reproduce the capture (a door merged into the carcass) is worse than one that does but whose parts
-    clash in the simulator, however many rows each fails."""
+    against the capture), then the lowest held-out render loss, then the fewest failed checks, the earliest
+    on a tie. A model that does not reproduce the capture (a door merged into the carcass) is worse than one
+    that does but whose parts clash in the simulator, however many rows each fails; and between two that
+    reproduce it as well, the model selection's own criterion decides, not the number of rows: two doors
+    found as two parts can fail a penetration row per pair that one door with both doors' surfels never
+    can."""
     passed = [a for a in attempts if a.report.passed]
     if passed:
         return passed[0]
-    return min(attempts, key=lambda a: (sum(c.group == "observed" for c in a.report.failures), len(a.report.failures)))
+    return min(attempts, key=lambda a: (sum(c.group == "observed" for c in a.report.failures), heldout(a),
+                                        len(a.report.failures)))
 
 
 ASSET_ENTRIES = ("result", "check", "assets", "README.md", "export_report.json", "scene.xml")

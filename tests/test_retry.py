@@ -1,12 +1,16 @@
 """Which attempt a retried build keeps (gear_twin.retry.best): a pass first, else fidelity to the capture."""
+from types import SimpleNamespace
+
 from gear_twin.retry import Attempt, best
 from sim_checks.report import Check, CheckReport
 
 
-def _attempt(strategy: str, failed_groups: list[str], passed_rows: int = 3) -> Attempt:
+def _attempt(strategy: str, failed_groups: list[str], passed_rows: int = 3, heldout: float | None = None) -> Attempt:
     rows = [Check(g, f"row{i}", False, 1.0, 0.5, "<=", "", "bad") for i, g in enumerate(failed_groups)]
     rows += [Check("load", f"ok{i}", True, 0.0, 1.0, "<=", "", "") for i in range(passed_rows)]
-    return Attempt(strategy, "/nowhere", None, "", None, CheckReport("asset.urdf", "capture", "result", 1.0, tuple(rows)), 1.0)
+    result = None if heldout is None else SimpleNamespace(selection={"heldout_final": heldout})
+    return Attempt(strategy, "/nowhere", result, "", None, CheckReport("asset.urdf", "capture", "result", 1.0, tuple(rows)),
+                   1.0)
 
 
 def test_a_passing_attempt_wins_then_the_one_that_matches_the_capture():
@@ -18,3 +22,15 @@ def test_a_passing_attempt_wins_then_the_one_that_matches_the_capture():
     assert best([first, budget]).strategy == "first"  # then the fewest failures, the earliest on a tie
     ok = _attempt("budget", [])
     assert best([first, fewer, ok]).strategy == "budget"
+
+
+def test_between_attempts_that_match_the_capture_alike_the_heldout_views_decide():
+    """Two doors found as two parts fail a penetration row per pair; one part holding both doors cannot.
+    With the capture matched alike, the lower held-out render loss wins, not the fewer rows."""
+    two = _attempt("first", ["physics", "physics", "interaction"], heldout=0.0250)
+    one = _attempt("fewer_parts", ["interaction"], heldout=0.0262)
+    assert best([two, one]).strategy == "first"
+    assert best([two, _attempt("fewer_parts", ["observed"], heldout=0.01)]).strategy == "first"  # the capture first
+    # an attempt without a recorded loss (an older result) loses to one with it, then the rows decide
+    assert best([_attempt("first", ["physics"]), one]).strategy == "fewer_parts"
+    assert best([_attempt("first", ["physics"]), _attempt("budget", ["physics", "physics"])]).strategy == "first"

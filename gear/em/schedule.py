@@ -187,7 +187,10 @@ def run_em(inp: EMInputs, s: EMSettings, progress: Callable[[str], None] | None 
     sel = {"criterion": "held-out render loss (test views)", "checkpoints": checks.records, "chosen": index}
     ctx = SelectionContext(inp, s, loop.app.surfels(), loop.means, loop.spacing, loop.normals, loop.src)
     out = select(ctx, chosen)
-    return EMOutput(out.state, {**sel, **out.selection}, out.evidence, history, out.degraded)
+    # the final model's held-out loss (after every selection pass): what a retried build compares attempts by
+    final = heldout_loss(ctx.surfels, out.state.labels, out.state.dqs, inp.test, include_state0=s.appearance.train)
+    return EMOutput(out.state, {**sel, **out.selection, "heldout_final": round(final, 6)}, out.evidence, history,
+                    out.degraded)
 
 
 def _setup(inp: EMInputs, s: EMSettings) -> _Loop:
