@@ -40,3 +40,20 @@ def test_the_title_names_the_split_or_the_given_folders():
     assert suite_markdown(rows, s, SuiteOptions(split="test")).startswith("# gear-twin bench suite: test split, 1 ")
     title = suite_markdown(rows, s, SuiteOptions(objects=("data/fridge",))).splitlines()[0]
     assert "given capture folders" in title and "split" not in title
+
+
+def test_the_gt_diagonal_reads_a_capture_given_by_a_relative_path(tmp_path, monkeypatch):
+    """A suite's captures folder may be given relative to the working directory (``-o suites/x``)."""
+    import trimesh
+
+    from gear.io.gt import GTJoint, save_gt
+    from gear_twin.bench.score import gt_diagonal
+
+    obj = tmp_path / "obj"
+    box = trimesh.creation.box(extents=(1.0, 2.0, 2.0))
+    door = trimesh.creation.box(extents=(0.1, 1.0, 1.0))
+    joint = GTJoint("revolute", (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), 0.0, 1.0)
+    save_gt(str(obj), [joint], {"start": [box, door], "end": [box, door]})
+    monkeypatch.chdir(tmp_path)
+    assert gt_diagonal(str(obj)) == pytest.approx(3.0, rel=1e-6)
+    assert gt_diagonal("obj") == pytest.approx(3.0, rel=1e-6)

@@ -44,8 +44,8 @@ def gt_diagonal(obj_dir: str) -> float:
     """Exact bounding diagonal of the ground-truth object in its first state (gt/ meshes)."""
     gt = load_gt(obj_dir)
     state = sorted(gt.meshes)[0]
-    pts = np.concatenate([trimesh.load(os.path.join(obj_dir, "gt", p), process=False).vertices
-                          for k, p in gt.meshes[state].items() if k != "whole"])
+    # gt.meshes holds each mesh's path as found (joined to ``obj_dir``): relative when ``obj_dir`` is
+    pts = np.concatenate([trimesh.load(p, process=False).vertices for k, p in gt.meshes[state].items() if k != "whole"])
     return object_scale(pts, trim=0.0)
 
 
