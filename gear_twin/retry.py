@@ -1,6 +1,6 @@
 """A build that uses its own check: when the first asset fails, build again with the next strategy and keep
 the attempt the check likes best. The verdict stays honest: the asset kept is the first attempt that
-passes, else the one that reproduces the capture best, then with the lowest held-out render loss (``best``;
+passes, else the one that reproduces the capture best, then with the fewest failed checks (``best``;
 still marked FAILED), and build.json lists every attempt with its parts, verdict and time. Ground truth
 is never read.
 
@@ -82,17 +82,21 @@ def heldout(attempt: Attempt) -> float:
 
 def best(attempts: list[Attempt]) -> Attempt:
     """The first attempt that passed, else the one with the fewest failed ``observed`` checks (renders
-    against the capture), then the lowest held-out render loss, then the fewest failed checks, the earliest
-    on a tie. A model that does not reproduce the capture (a door merged into the carcass) is worse than one
-    that does but whose parts clash in the simulator, however many rows each fails; and between two that
-    reproduce it as well, the model selection's own criterion decides, not the number of rows: two doors
-    found as two parts can fail a penetration row per pair that one door with both doors' surfels never
-    can."""
+    against the capture), then one that is not ``fewer_parts``, then the fewest failed checks, the
+    earliest on a tie.
+
+    A model that does not reproduce the capture (a door merged into the carcass) is worse than one that
+    does but whose parts clash in the simulator, however many rows each fails. ``fewer_parts`` drops a
+    part that the reconstruction's own model selection kept, so only the capture (or a pass) overrules
+    that selection, never the row count: two doors found as two parts fail a penetration row per pair that
+    one part holding both doors cannot. The held-out render loss (``heldout``, in build.json) does not
+    decide either: with the same budget, the two readings of one drawer bank came within 0.05% of each
+    other, and a ``budget`` attempt's loss is lower for its longer fit whatever its part count."""
     passed = [a for a in attempts if a.report.passed]
     if passed:
         return passed[0]
-    return min(attempts, key=lambda a: (sum(c.group == "observed" for c in a.report.failures), heldout(a),
-                                        len(a.report.failures)))
+    return min(attempts, key=lambda a: (sum(c.group == "observed" for c in a.report.failures),
+                                        a.strategy == "fewer_parts", len(a.report.failures)))
 
 
 ASSET_ENTRIES = ("result", "check", "assets", "README.md", "export_report.json", "scene.xml")

@@ -24,13 +24,13 @@ def test_a_passing_attempt_wins_then_the_one_that_matches_the_capture():
     assert best([first, fewer, ok]).strategy == "budget"
 
 
-def test_between_attempts_that_match_the_capture_alike_the_heldout_views_decide():
+def test_fewer_parts_wins_only_on_the_capture():
     """Two doors found as two parts fail a penetration row per pair; one part holding both doors cannot.
-    With the capture matched alike, the lower held-out render loss wins, not the fewer rows."""
+    With the capture matched alike, the row count does not drop a part the reconstruction kept."""
     two = _attempt("first", ["physics", "physics", "interaction"], heldout=0.0250)
-    one = _attempt("fewer_parts", ["interaction"], heldout=0.0262)
+    one = _attempt("fewer_parts", ["interaction"], heldout=0.0249)
     assert best([two, one]).strategy == "first"
-    assert best([two, _attempt("fewer_parts", ["observed"], heldout=0.01)]).strategy == "first"  # the capture first
-    # an attempt without a recorded loss (an older result) loses to one with it, then the rows decide
-    assert best([_attempt("first", ["physics"]), one]).strategy == "fewer_parts"
-    assert best([_attempt("first", ["physics"]), _attempt("budget", ["physics", "physics"])]).strategy == "first"
+    assert best([_attempt("first", ["observed", "physics"]), one]).strategy == "fewer_parts"  # the capture decides
+    budget = _attempt("budget", ["physics", "physics"], heldout=0.02)
+    assert best([two, one, budget]).strategy == "budget"  # then the rows, between the others
+    assert best([one]).strategy == "fewer_parts"
