@@ -165,3 +165,8 @@ def test_neighbour_graph_is_symmetric():
     p = np.random.default_rng(0).random((200, 3))
     g = neighbour_graph(p, 6)
     assert (abs(g - g.T) > 1e-12).nnz == 0 and g.shape == (200, 200)
+
+
+def test_a_hinged_part_that_did_not_turn_has_no_joint_line_to_split_along():
+    src, src_n, _, cloud = _two_bodies(DOORS, [np.eye(4), np.eye(4)])
+    assert propose_split(src, src_n, cloud, np.eye(4), True, SCALE, SplitSettings()) is None

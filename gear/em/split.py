@@ -223,7 +223,10 @@ def propose_split(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.n
     if n < 4 * s.neighbors:
         return None
     radius = match_radius(cloud, s.radius, scale)
-    joint = part_joint(T, revolute, src.mean(0))
+    try:
+        joint = part_joint(T, revolute, src.mean(0))
+    except ValueError:  # a hinge whose motion has no rotation left has no line to move along
+        return None
     T_all = refit_amount(src, src_n, cloud, T, joint, radius)
     r, d = truncated_residuals(src, src_n, cloud, T_all, radius, joint)  # [N], [N]
     graph = neighbour_graph(src, s.neighbors, src_n)
