@@ -197,8 +197,10 @@ class SplitSettings:
     neighbors: int = 8
     """Neighbours per depth point in the graph that smooths the residuals and grows the pieces."""
     seed_sigma: float = 1.0
-    """A piece is seeded where the neighbourhood mean of the signed residual passes this many times the
-    residuals' spread about their neighbourhood means (robust, per part), on either side."""
+    """A piece is seeded where the step along the joint that best fits a point's neighbourhood changes its
+    residuals (RMS) by more than this many times the residuals' spread about those local fits (robust, per
+    part): one piece where the step is negative, one where it is positive. The same margin decides the
+    scan's votes and the rounds' reassignments."""
     rounds: int = 2
     """After the first fit, this many rounds of: every depth point of the part to the piece whose motion
     fits it better by more than ``seed_sigma`` x the residual spread (grown along the graph where neither
