@@ -36,7 +36,8 @@ from scipy import sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from gear.em.icp import DepthCloud, correspondences, match_radius
+from gear.em.icp import DepthCloud, correspondences, match_radius, matched_residuals, point_residuals
+from gear.em.merge import motion_gap
 from gear.maths import joint_from_transform, rotation_about_line
 
 log = logging.getLogger(__name__)
@@ -103,16 +104,16 @@ def refit_amount(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.nd
     return out
 
 
-def truncated_residuals(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, radius: float,
-                        joint: Joint | None = None, min_normal_dot: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
-    """([N] signed point-to-plane residual of each point moved by ``T``, [N] its derivative with respect to
-    a step along ``joint`` (zeros without one)); both NaN where the point has no match."""
+def residuals_and_slopes(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, radius: float,
+                         joint: Joint, min_normal_dot: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """([N] signed point-to-plane residual of each point moved by ``T``, as ``gear.em.icp.matched_residuals``,
+    [N] its derivative with respect to a step along ``joint``); both NaN where the point has no match."""
     keep = cloud.visible(src @ T[:3, :3].T + T[:3, 3], radius)
     c = correspondences(src, src_n, cloud, T, radius, min_normal_dot, keep)
     r, d = np.full(len(src), np.nan), np.full(len(src), np.nan)
     if c is not None:
         r[c[4]] = c[2]
-        d[c[4]] = 0.0 if joint is None else (joint.jacobian(c[0]) * c[1]).sum(-1)
+        d[c[4]] = (joint.jacobian(c[0]) * c[1]).sum(-1)
     return r, d
 
 
@@ -228,7 +229,7 @@ def propose_split(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.n
     except ValueError:  # a hinge whose motion has no rotation left has no line to move along
         return None
     T_all = refit_amount(src, src_n, cloud, T, joint, radius)
-    r, d = truncated_residuals(src, src_n, cloud, T_all, radius, joint)  # [N], [N]
+    r, d = residuals_and_slopes(src, src_n, cloud, T_all, radius, joint)  # [N], [N]
     graph = neighbour_graph(src, s.neighbors, src_n)
     step, effect = local_offsets(r, d, graph)
     ok = np.isfinite(r) & np.isfinite(step)
@@ -251,7 +252,7 @@ def propose_split(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.n
     piece = grow(seeds, src, graph) == 1  # [N] True: the body that moved farther (or the one the scan found)
     Ts = [refit_amount(src[sel], src_n[sel], cloud, T0, joint, radius) for sel, T0 in zip((~piece, piece), starts)]
     for _ in range(s.rounds):  # each point to the motion that decisively fits it better, the rest grown
-        fit = [np.abs(truncated_residuals(src, src_n, cloud, Tk, radius)[0]) for Tk in Ts]
+        fit = [np.abs(matched_residuals(src, src_n, cloud, Tk, radius)) for Tk in Ts]
         fit = [np.where(np.isfinite(f), f, radius) for f in fit]
         better = [fit[0] + s.seed_sigma * noise < fit[1], fit[1] + s.seed_sigma * noise < fit[0]]
         seeds = seed_pair(better[0], better[1], graph, s.min_seed * n)
@@ -262,7 +263,7 @@ def propose_split(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.n
     r_two = _piece_residuals(src, src_n, cloud, Ts, [~piece, piece], radius)
     among = np.isfinite(r) | np.isfinite(r_two)  # matched under one reading or the other
     cost_all, cost_two = _cost(r, among, radius), _cost(r_two, among, radius)
-    apart = _separation(src, Ts[0], Ts[1])
+    apart = motion_gap(src, Ts[0], Ts[1])
     why = [w for w, bad in (("share", min(int(piece.sum()), int((~piece).sum())) < need),
                             ("improve", cost_two > (1.0 - s.improve) * cost_all),
                             ("separation", apart < s.separation * cost_two)) if bad]
@@ -284,17 +285,8 @@ def _scan(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.ndarray, 
     deltas = np.linspace(-1.0, 1.0, 2 * s.scan_steps + 1) * s.scan * scale / max(reach, 1e-12)
     adj = adjacency(graph, True)
     cnt = np.asarray(adj.sum(1)).ravel()
-    moved, turned = src @ T[:3, :3].T + T[:3, 3], src_n @ T[:3, :3].T
-    cost = np.empty((len(deltas), len(src)))  # [J, N]
-    for i, dl in enumerate(deltas):
-        D = joint.step(dl)
-        p, nn = moved @ D[:3, :3].T + D[:3, 3], turned @ D[:3, :3].T
-        dist, idx = cloud.tree.query(p, distance_upper_bound=radius)
-        ok = np.isfinite(dist)
-        j = np.where(ok, idx, 0)
-        ok &= (nn * cloud.normals[j]).sum(-1) > 0.5
-        res = np.where(ok, np.minimum(np.abs(((p - cloud.points[j]) * cloud.normals[j]).sum(-1)), radius), radius)
-        cost[i] = (adj @ res) / cnt
+    steps = np.stack([joint.step(float(dl)) @ T for dl in deltas])  # [J, 4, 4]
+    cost = (adj @ point_residuals(src, steps, cloud, radius, src_n)).T / cnt  # [J, N]
     zero = s.scan_steps
     best = cost.argmin(0)
     vote = (cost[zero] - cost[best, np.arange(len(src))] > margin) & (np.abs(best - zero) > 1)
@@ -311,7 +303,7 @@ def _piece_residuals(src, src_n, cloud, Ts: list[np.ndarray], sels: list[np.ndar
     r = np.full(len(src), np.nan)
     for T, sel in zip(Ts, sels):
         if sel.any():
-            r[sel] = truncated_residuals(src[sel], src_n[sel], cloud, T, radius)[0]
+            r[sel] = matched_residuals(src[sel], src_n[sel], cloud, T, radius)
     return r
 
 
@@ -319,12 +311,6 @@ def _cost(r: np.ndarray, among: np.ndarray, radius: float) -> float:
     """Mean absolute residual over points ``among`` [N] bool, an unmatched one (NaN) counting ``radius``."""
     return float(np.where(np.isfinite(r[among]), np.minimum(np.abs(r[among]), radius), radius).mean()) \
         if among.any() else float("inf")
-
-
-def _separation(points: np.ndarray, Ta: np.ndarray, Tb: np.ndarray) -> float:
-    """RMS distance between the two motions' images of points [N, 3]."""
-    d = points @ (Ta[:3, :3] - Tb[:3, :3]).T + (Ta[:3, 3] - Tb[:3, 3])
-    return float(np.sqrt(np.mean((d * d).sum(1))))
 
 
 def split_parts(means: np.ndarray, labels: np.ndarray, transforms: np.ndarray, types: tuple, src: tuple,
