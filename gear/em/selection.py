@@ -65,6 +65,12 @@ class SelectionContext:
     src: tuple
     """ICP source: the canonical depth points [M, 3], normals [M, 3], index of the nearest surfel [M]."""
 
+    def heldout(self, labels: torch.Tensor, T: np.ndarray, dtype: torch.dtype) -> float:
+        """The held-out render loss of surfel ``labels`` [N] long with part motions ``T`` [K+1, 4, 4]
+        (dual quaternions of ``dtype``), as the EM's checkpoints are scored."""
+        q = dq_from_matrix(torch.from_numpy(T)).to(dtype)
+        return heldout_loss(self.surfels, labels, q, self.inp.test, include_state0=self.s.appearance.train)
+
 
 PassFn = Callable[[SelectionContext, EMState], "tuple[EMState, object] | None"]
 
@@ -133,13 +139,8 @@ def snap_axes(ctx: SelectionContext, state: EMState):
         return None
     inp, s, dtype = ctx.inp, ctx.s, state.dqs.dtype
     labels = state.labels
-
-    def heldout(T: np.ndarray) -> float:
-        q = dq_from_matrix(torch.from_numpy(T)).to(dtype)
-        return heldout_loss(ctx.surfels, labels, q, inp.test, include_state0=s.appearance.train)
-
     T, rec = snap_joints(ctx.src[0], ctx.src[1], labels.numpy()[ctx.src[2]], state.transforms(), state.types,
-                         inp.cloud_other, inp.scale, s, heldout)
+                         inp.cloud_other, inp.scale, s, lambda T: ctx.heldout(labels, T, dtype))
     dqs = project_motions(dq_from_matrix(torch.from_numpy(T)).to(dtype), state.types)
     return EMState(state.logits, dqs, state.types, state.angles), rec
 
@@ -160,9 +161,7 @@ def split_along_joints(ctx: SelectionContext, state: EMState):
         return None
 
     def heldout(labels: np.ndarray, T: np.ndarray) -> float:
-        q = dq_from_matrix(torch.from_numpy(T)).to(dtype)
-        return heldout_loss(ctx.surfels, torch.from_numpy(labels).long(), q, inp.test,
-                            include_state0=s.appearance.train)
+        return ctx.heldout(torch.from_numpy(labels).long(), T, dtype)
 
     room = s.split.max_new if inp.num_parts is None else min(s.split.max_new, inp.num_parts - (state.num_parts - 1))
     if room <= 0:
