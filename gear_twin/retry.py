@@ -47,7 +47,7 @@ class Attempt:
                 "joint_types": [j.type for j in self.result.joints], "passed": bool(self.report.passed),
                 "failed_checks": len(self.report.failures),
                 "failures": [f"{c.group}:{c.name} {c.detail}".strip() for c in self.report.failures][:10],
-                "heldout_loss": None if heldout(self) == float("inf") else heldout(self),
+                "heldout_loss": heldout(self),
                 "seconds": round(self.seconds, 1)}
 
 
@@ -72,12 +72,11 @@ def expected_seconds(strategy: str, first: Attempt) -> float:
     return first.seconds * (2.0 if strategy == "budget" else 1.0)
 
 
-def heldout(attempt: Attempt) -> float:
-    """The held-out render loss of an attempt's final model (``result.selection['heldout_final']``), inf
+def heldout(attempt: Attempt) -> float | None:
+    """The held-out render loss of an attempt's final model (``result.selection['heldout_final']``), None
     where it was not recorded."""
-    sel = getattr(attempt.result, "selection", None) or {}
-    x = sel.get("heldout_final")
-    return float(x) if x is not None else float("inf")
+    x = (getattr(attempt.result, "selection", None) or {}).get("heldout_final")
+    return None if x is None else float(x)
 
 
 def best(attempts: list[Attempt]) -> Attempt:
