@@ -2,15 +2,24 @@
 is the mass plausible for the solid it describes?
 
 Offset: rays are cast at the MJCF in its reference configuration (q = 0) against the visual geoms and,
-separately, against the collision geoms (MuJoCo ``mj_ray``, which intersects mesh triangles). Exterior
-rays come from ``directions`` directions spread over the sphere, each an orthographic ``grid`` × ``grid``
-bundle covering the object's bounding sphere (rays starting below the floor the asset stands on, at its
-lowest point, are left out unless ``from_below``: they would see the underside no camera saw); interior rays start at free points inside the object's
-cavities (enclosed by the visual surface) and fan out over the sphere; one that starts inside a collision
-geom meets the collision at once (a cavity the collision fills). For every ray that hits both, the offset
-is |first collision hit − first visual hit| along the ray, as a
-fraction of the bounding diagonal; the rows are its median and 95th percentile (per-body medians in the
-detail), and the share of rays that hit only one of the two (a silhouette that grew or shrank).
+separately, against the collision geoms (MuJoCo ``mj_ray``, which intersects mesh triangles and gives the
+surface normal by the mesh's winding). Exterior rays come from ``directions`` directions spread over the
+sphere, each an orthographic ``grid`` × ``grid`` bundle covering the object's bounding sphere (rays starting
+below the floor the asset stands on, at its lowest point, are left out unless ``from_below``: they would see
+the underside no camera saw); interior rays start at free points inside the object's cavities (enclosed by
+the visual surface) and fan out over the sphere; one that starts inside a collision geom meets the collision
+at once (a cavity the collision fills).
+
+For every ray that hits both, the offset is the collision hit's distance from the visual surface's tangent
+plane at the visual hit: |first collision hit − first visual hit| along the ray times |cos| of the angle
+between the ray and the visual normal there (along the ray alone, a ray grazing a thin slab would turn a
+millimetre off the surface into centimetres), as a fraction of the bounding diagonal. An interior ray whose
+first visual hit is a back face (the normal along the ray) leaves the visual solid there: that wall's inner
+face was never seen, everything before the exit is solid as far as the visual surface says, and a collision
+that gives the wall its thickness is no error; for such a ray only a collision met beyond the exit counts
+(max(0, t_collision − t_visual) in place of the absolute difference). The rows are the offsets' median and
+95th percentile (per-body medians in the detail), and the share of rays that hit only one of the two (a
+silhouette that grew or shrank).
 
 Mass: each body's collision solid (the union of its convex collision geoms) is measured by Monte-Carlo
 sampling, independently of the exporter; mass ÷ that volume is the implied density, which must lie in
@@ -38,7 +47,7 @@ class RayOffsets:
     """First-hit offsets of the collision geometry from the visual geometry along rays."""
 
     offsets: np.ndarray
-    """[N] |t_collision − t_visual| / diagonal, rays that hit both."""
+    """[N] |t_collision − t_visual| × |cos| to the visual normal / diagonal, rays that hit both (module doc)."""
     body: np.ndarray
     """[N] body id of the first visual hit of each of those rays."""
     interior: np.ndarray
@@ -53,6 +62,8 @@ class RayOffsets:
     """Rays that hit either."""
     diagonal: float
     """The bounding diagonal the offsets are relative to."""
+    exits: int = 0
+    """Interior rays, among ``offsets``, whose first visual hit was a back face (see the module doc)."""
 
 
 def geom_roles(model) -> tuple[np.ndarray, np.ndarray]:
@@ -105,19 +116,26 @@ def exterior_rays(center: np.ndarray, radius: float, dirs: np.ndarray, grid: int
     return np.concatenate(origins), np.concatenate(vecs)
 
 
-def cast(model, data, origins: np.ndarray, vecs: np.ndarray, group: int) -> tuple[np.ndarray, np.ndarray]:
+def cast(model, data, origins: np.ndarray, vecs: np.ndarray, group: int,
+         normals: bool = False) -> tuple[np.ndarray, ...]:
     """(t [R] first-hit distance, NaN for a miss; body [R] id of the body hit, -1 for a miss) against the
-    geoms of ``group``."""
+    geoms of ``group``; with ``normals`` also [R, 3] the surface normal at each hit (zero for a miss), which
+    follows the mesh's winding: along the ray for a back face."""
     mask = np.zeros(6, np.uint8)
     mask[group] = 1
     gid = np.zeros(1, np.int32)
+    nrm = np.zeros(3)
     t = np.full(len(origins), np.nan)
     body = np.full(len(origins), -1, np.int64)
+    N = np.zeros((len(origins), 3))
     for i, (o, v) in enumerate(zip(origins, vecs)):
-        d = mujoco.mj_ray(model, data, o, v, mask, 1, -1, gid)
+        d = mujoco.mj_ray(model, data, o, v, mask, 1, -1, gid, nrm) if normals else \
+            mujoco.mj_ray(model, data, o, v, mask, 1, -1, gid)
         if d >= 0:
             t[i], body[i] = d, model.geom_bodyid[gid[0]]
-    return t, body
+            if normals:
+                N[i] = nrm
+    return (t, body, N) if normals else (t, body)
 
 
 def collision_hulls(model, data) -> list[tuple[int, np.ndarray, np.ndarray]]:
@@ -195,13 +213,16 @@ def ray_offsets(model, s: GeometrySettings, seed: int = 0) -> RayOffsets:
         O = np.concatenate([O] + [np.broadcast_to(p, fan.shape) for p in pts])
         V = np.concatenate([V] + [fan] * len(pts))
         interior = np.concatenate([interior, np.ones(len(pts) * len(fan), bool)])
-    tv, bv = cast(m, data, O, V, VISUAL_GROUP)
+    tv, bv, nv = cast(m, data, O, V, VISUAL_GROUP, normals=True)  # nv [R, 3]
     tc, _ = cast(m, data, O, V, COLLISION_GROUP)
     tc[interior & inside_any(O, hulls)] = 0.0  # a ray starting inside a collision geom meets it at once
     both = np.isfinite(tv) & np.isfinite(tc)
     either = np.isfinite(tv) | np.isfinite(tc)
-    return RayOffsets(np.abs(tc[both] - tv[both]) / diag, bv[both], interior[both],
-                      O[both] + tv[both, None] * V[both], V[both], int((either & ~both).sum()), int(either.sum()), diag)
+    exits = interior & ((nv * V).sum(axis=1) > 0)  # [R] left the visual solid: its inner face unseen
+    along = np.where(exits, np.maximum(tc - tv, 0.0), np.abs(tc - tv))  # [R] along the ray
+    gap = along * np.abs((nv * V).sum(axis=1))  # [R] from the visual surface's tangent plane at its hit
+    return RayOffsets(gap[both] / diag, bv[both], interior[both], O[both] + tv[both, None] * V[both], V[both],
+                      int((either & ~both).sum()), int(either.sum()), diag, int((exits & both).sum()))
 
 
 def geom_vertices(model, data, g: int) -> np.ndarray:
@@ -248,7 +269,8 @@ def offset_rows(r: RayOffsets, s: GeometrySettings, names: dict[int, str]) -> li
     if r.interior.any():  # the cavities on their own: inner walls, shelves, the back of a door
         inner = r.offsets[r.interior]
         out.append(bound(GROUP, "collision-offset/inside-median", float(np.median(inner)), s.offset_median, unit="rel",
-                         detail=f"{len(inner)} rays from inside; 95th percentile {np.percentile(inner, 95):.2%}"))
+                         detail=f"{len(inner)} rays from inside ({r.exits} left the visual solid first, its inner face "
+                                f"unseen); 95th percentile {np.percentile(inner, 95):.2%}"))
     return out
 
 

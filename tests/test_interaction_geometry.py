@@ -76,3 +76,34 @@ def test_validate_reports_the_interaction_geometry_rows(cabinet):
     names = {c.name for c in rep.group("interaction")}
     assert {"collision-offset/median", "collision-offset/p95", "mass/base/density"} <= names
     assert "interaction_geometry" in rep.timings
+
+
+def _shell_model(tmp_path, fill: bool):
+    """A 1 m box whose visual is its outer sheet only (the inner faces of its walls never seen), its collision
+    six 0.1 m walls lining that sheet from inside, or (``fill``) one solid box 0.1 m inside it."""
+    import trimesh
+    trimesh.creation.box((1.0, 1.0, 1.0)).export(tmp_path / "shell.obj")
+    walls = [] if fill else [(k, sgn) for k in range(3) for sgn in (-1, 1)]
+    geoms = []
+    for k, sgn in walls:
+        size, pos = [0.5, 0.5, 0.5], [0.0, 0.0, 0.0]
+        size[k], pos[k] = 0.05, sgn * 0.45
+        geoms.append(f'<geom type="box" size="{size[0]} {size[1]} {size[2]}" pos="{pos[0]} {pos[1]} {pos[2]}"/>')
+    if fill:
+        geoms.append('<geom type="box" size="0.4 0.4 0.4"/>')
+    xml = f"""<mujoco><asset><mesh name="shell" file="{tmp_path / 'shell.obj'}"/></asset><worldbody>
+      <body name="base"><geom type="mesh" mesh="shell" contype="0" conaffinity="0"/>{''.join(geoms)}</body>
+    </worldbody></mujoco>"""
+    return mujoco.MjModel.from_xml_string(xml)
+
+
+def test_a_wall_whose_inner_face_was_never_seen_may_have_thickness(tmp_path):
+    """Rays from inside the shell leave the visual solid through its back faces: collision walls lining the
+    sheet are the walls' thickness, not an offset; a solid that fills the shell still stands off the sheet
+    from outside (the exterior rays) and is not excused."""
+    r = ig.ray_offsets(_shell_model(tmp_path, fill=False), QUICK)
+    assert r.interior.any() and r.exits == int(r.interior.sum())  # every interior ray exits through a back face
+    assert np.allclose(r.offsets[r.interior], 0.0)
+    r = ig.ray_offsets(_shell_model(tmp_path, fill=True), QUICK)
+    assert np.median(r.offsets[~r.interior]) >= 0.99 * 0.1 / np.sqrt(3.0)  # the solid stands 0.1 m inside the sheet
+    assert not ig.offset_rows(r, QUICK, {})[0].passed
