@@ -143,3 +143,33 @@ def test_open_pieces_are_bisected_and_closed_ones_fall_back_to_it():
     s = ExportSettings(coacd=CoacdSettings(piece_time_limit_s=0.05))  # CoACD cannot finish in 0.05 s
     r = part_collision(ring, s, "ring")
     assert r.boxes == 0 and len(r.hulls) >= 4 and any("bisected" in n for n in r.notes)
+
+
+def test_a_handle_measured_thinner_than_the_tolerance_still_gets_a_box():
+    """A bar the surfels measure 2 mm wide (under 2 × the plane tolerance) is still a bar a finger meets: its
+    box is made that wide, not dropped."""
+    _, h = door_with_handle()
+    door = rippled(trimesh.creation.box(bounds=[[-0.25, -0.02, 0.0], [0.25, 0.0, 0.7]]), amp=0.0005)
+    thin = Handle(h.position, h.approach, h.axis, 0.002, h.length, h.standoff, "protrusion")
+    r = part_collision(door, ExportSettings(), "door", handle=thin)
+    assert r.handle_hulls == 1
+    lo, hi = r.hulls[r.boxes].bounds
+    tol = ExportSettings().slabs.plane_tol * float(np.linalg.norm(door.extents))
+    assert hi[0] - lo[0] == pytest.approx(2 * tol, rel=0.05) and hi[1] < -0.02 - 0.01
+
+
+def test_a_handle_seen_only_in_part_gets_its_measured_box():
+    """Only one leg of the bar is in the mesh (the fusion lost the rest): its hull is off the line a finger
+    comes in along, so the handle gets the box of its measured size, which that line meets."""
+    door = trimesh.creation.box(bounds=[[-0.25, -0.02, 0.0], [0.25, 0.0, 0.7]])
+    x0, z0, zl, bar, standoff = -0.18, 0.35, 0.2, 0.012, 0.04
+    leg = trimesh.creation.box(bounds=[[x0 - bar / 2, -0.02 - standoff, z0 + zl / 2 - bar],
+                                       [x0 + bar / 2, -0.02, z0 + zl / 2]])
+    mesh = rippled(trimesh.util.concatenate([door, leg]), amp=0.0005)
+    h = Handle(np.array([x0, -0.02 - standoff + bar / 2, z0]), np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0]),
+               bar, zl, standoff, "protrusion")
+    r = part_collision(mesh, ExportSettings(), "door", handle=h)
+    assert r.handle_hulls == 1
+    lo, hi = r.hulls[r.boxes].bounds
+    assert lo[2] < z0 < hi[2] and lo[0] < x0 < hi[0]  # the finger's line through the site meets it
+    assert hi[2] - lo[2] == pytest.approx(zl, abs=0.003)
