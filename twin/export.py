@@ -33,6 +33,7 @@ from twin.meshes import clean_mesh, decimate, seen_faces, write_obj_plain, write
 from twin.mjcf import write_mjcf, write_scene
 from twin.model import ArticulatedObject, Handle
 from twin.naming import apply_names
+from twin.overlaps import clear_overlaps
 from twin.readme import write_readme
 from twin.report import ExportReport, PartRecord
 from twin.settings import ExportSettings, validate_settings
@@ -59,7 +60,10 @@ def export(obj: ArticulatedObject, out_dir: str, settings: ExportSettings = Expo
         scene_xml=os.path.join(out_dir, "scene.xml"), readme=os.path.join(out_dir, "README.md"),
         assets_dir=assets, report=report,
     )
-    write_mjcf(layout, paths.mjcf)  # the hinge sweep compiles it; rewritten with the final limits
+    write_mjcf(layout, paths.mjcf)  # the overlap cuts and the hinge sweep compile it; rewritten at the end
+    if settings.overlaps.enabled:
+        layout, report = _clear_overlaps(layout, report, paths.mjcf, assets, settings)
+        paths = replace(paths, report=report)
     layout, joints = add_headroom(layout, report.joints, points, paths.mjcf, settings)
     paths = replace(paths, report=replace(report, joints=joints))
     report = paths.report
@@ -190,6 +194,24 @@ def _fix_masses(built: dict[int, _BuiltPart], plan: MassPlan) -> dict[int, _Buil
         out[i] = replace(b, asset=replace(pa, mass=pa.mass * f, inertia=pa.inertia * f),
                          record=replace(b.record, mass=pa.mass * f, mass_rule=rule))
     return out
+
+
+def _clear_overlaps(layout: AssetLayout, report: ExportReport, mjcf: str, assets: str,
+                    settings: ExportSettings) -> tuple[AssetLayout, ExportReport]:
+    """``twin.overlaps.clear_overlaps`` on the written asset, recorded in the report (a note when the cuts
+    cleared every overlap, a degradation when one is left)."""
+    layout, rep = clear_overlaps(layout, mjcf, assets, settings.overlaps)
+    notes, degraded = list(report.notes), list(report.degraded)
+    if rep.pairs:
+        notes.append(f"collision overlaps between parts at the observed states cut apart ({rep.cuts} hull clips"
+                     f"{f', {len(rep.dropped)} hulls clipped away' if rep.dropped else ''}): " + "; ".join(rep.pairs))
+    if rep.left > 0:
+        degraded.append(f"collision overlap of {rep.left:.4g} m left between parts after "
+                        f"{settings.overlaps.rounds} rounds of cuts")
+        log.warning(degraded[-1])
+    gone = {f[: -len(".obj")] for f in rep.dropped}
+    return layout, replace(report, notes=tuple(notes), degraded=tuple(degraded),
+                           geom_part={g: p for g, p in report.geom_part.items() if g not in gone})
 
 
 def build_layout(obj: ArticulatedObject, assets: str,

@@ -127,6 +127,25 @@ class DynamicsSettings:
 
 
 @dataclass(frozen=True)
+class OverlapSettings:
+    """Collision overlaps between parts that are not parent and child (table ``[export.overlaps]``): two
+    drawers whose completed boxes run into each other, stacked doors whose hulls meet. At each observed state
+    the exported asset is compiled in MuJoCo with its contact excludes removed; every contact between two
+    such parts deeper than ``depth`` cuts both hulls at the contact's mid-plane (a convex hull clipped by a
+    half-space stays convex), ``gap`` apart. The observed states are free space for the real object, so
+    collision that overlaps there is a completion error, not geometry."""
+
+    enabled: bool = True
+    """Cut overlapping hulls (off: the asset keeps them; ``gear-twin check`` fails its penetration rows)."""
+    depth: float = 0.001
+    """Contacts deeper than this fraction of the bounding diagonal are cut (rel)."""
+    gap: float = 0.001
+    """Clearance left between the two cut hulls (rel to the bounding diagonal)."""
+    rounds: int = 4
+    """Compile-and-cut passes (a cut can bring another hull pair into contact, or leave a thinner one)."""
+
+
+@dataclass(frozen=True)
 class LimitSettings:
     """Joint ranges (table ``[export.limits]``): q = 0 is the closed state; a range that is only the
     observed span ``[0, open]`` gets headroom above ``open`` where free space allows."""
@@ -183,6 +202,8 @@ class ExportSettings:
     """Texture-atlas cell size (pixels per face side) when baking vertex colours."""
     dynamics: DynamicsSettings = field(default_factory=DynamicsSettings)
     """Joint damping, friction, armature, effort / velocity limits and limit softness."""
+    overlaps: OverlapSettings = field(default_factory=OverlapSettings)
+    """Hulls of parts that run into each other at an observed state are cut apart (``twin.overlaps``)."""
     limits: LimitSettings = field(default_factory=LimitSettings)
     """Joint ranges: headroom beyond the observed span (a MuJoCo sweep for hinges, the carcass for drawers)."""
     names: str = ""
