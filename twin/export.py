@@ -210,8 +210,10 @@ def _clear_overlaps(layout: AssetLayout, report: ExportReport, mjcf: str, assets
                         f"{settings.overlaps.rounds} rounds of cuts")
         log.warning(degraded[-1])
     gone = {f[: -len(".obj")] for f in rep.dropped}
+    written = {pa.name: len(pa.collisions) for pa in layout.parts}
     return layout, replace(report, notes=tuple(notes), degraded=tuple(degraded),
-                           geom_part={g: p for g, p in report.geom_part.items() if g not in gone})
+                           geom_part={g: p for g, p in report.geom_part.items() if g not in gone},
+                           parts={k: replace(r, hulls=written.get(k, r.hulls)) for k, r in report.parts.items()})
 
 
 def build_layout(obj: ArticulatedObject, assets: str,

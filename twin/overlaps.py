@@ -131,8 +131,12 @@ def find_cuts(layout: AssetLayout, mjcf_path: str, depth: float, gap: float, see
             deepest = max(deepest, pen)
             key = f"{n1}/{n2} at {state}"
             pairs[key] = max(pairs.get(key, 0.0), pen)
-            (VA, NA), (VB, NB) = _world_hull(model, data, g1), _world_hull(model, data, g2)
-            n, mid = best_cut(VA, NA, VB, NB, np.asarray(c.frame[:3], np.float64), gap, rng)  # world
+            hint = np.asarray(c.frame[:3], np.float64)  # [3] contact normal, geom1 to geom2 (world)
+            try:
+                (VA, NA), (VB, NB) = _world_hull(model, data, g1), _world_hull(model, data, g2)
+                n, mid = best_cut(VA, NA, VB, NB, hint, gap, rng)  # world
+            except Exception:  # noqa: BLE001 - qhull rejects a flat hull: cut at the contact's own plane
+                n, mid = hint, float(hint @ np.asarray(c.pos, np.float64))
             for name, b, sign in ((names[0], b1, 1.0), (names[1], b2, -1.0)):
                 R, x0 = data.xmat[b].reshape(3, 3), data.xpos[b]
                 nl = R.T @ (sign * n)  # keep nl · x <= dl (body frame)
