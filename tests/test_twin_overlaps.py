@@ -74,3 +74,9 @@ def test_a_clipped_hull_is_the_hull_on_the_kept_side():
     assert hull is not None and hull.is_convex and hull.volume == pytest.approx(0.125, rel=1e-6)
     assert clip_hull(cube, [(n, -0.1)]) is None  # nothing left on the kept side
     assert clip_hull(cube, [(n, 5.0)]).volume == pytest.approx(1.0)  # untouched
+
+
+def test_a_sliver_left_by_a_cut_is_dropped():
+    cube = np.array([[x, y, z] for x in (0.0, 1.0) for y in (0.0, 1.0) for z in (0.0, 1.0)])
+    assert clip_hull(cube, [(np.array([1.0, 0.0, 0.0]), 0.005)], min_thickness=0.01) is None
+    assert clip_hull(cube, [(np.array([1.0, 0.0, 0.0]), 0.02)], min_thickness=0.01).volume == pytest.approx(0.02)

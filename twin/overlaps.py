@@ -11,7 +11,7 @@ are clipped by one plane, ``gap`` apart: of the planes normal to a face of eithe
 normal, each halving the span where the two overlap along it, the one that cuts the least volume from the
 two (``best_cut``; the contact normal alone can slice a thin door panel along its face). A convex hull clipped by
 a half-space is convex, so the cut hull is still one collision geom. The cut is made in the body frame, so it moves with the part at the
-other states. A hull clipped away entirely is dropped.
+other states. A hull clipped away entirely, or to a sliver thinner than ``gap``, is dropped.
 """
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ class OverlapReport:
     cuts: int
     """Hull clips made, over all rounds."""
     dropped: tuple[str, ...]
-    """Collision files clipped away entirely (removed from the asset)."""
+    """Collision files clipped away entirely or to a sliver (removed from the asset)."""
     pairs: tuple[str, ...]
     """'part_a/part_b at state: depth m' of every overlap found in the first round."""
     left: float
@@ -144,9 +144,11 @@ def find_cuts(layout: AssetLayout, mjcf_path: str, depth: float, gap: float, see
     return cuts, [f"{k}: {v:.4g} m" for k, v in pairs.items()], deepest
 
 
-def clip_hull(vertices: np.ndarray, planes: list[tuple[np.ndarray, float]]) -> trimesh.Trimesh | None:
+def clip_hull(vertices: np.ndarray, planes: list[tuple[np.ndarray, float]],
+              min_thickness: float = 0.0) -> trimesh.Trimesh | None:
     """The convex hull of ``vertices`` [V, 3] clipped by the half-spaces n·x <= d (None: nothing with volume
-    is left)."""
+    is left, or a sliver thinner than ``min_thickness`` across its thinnest direction, which a simulator's
+    qhull warns on)."""
     hull = convex_hull(vertices)
     for n, d in planes:
         if hull is None:
@@ -162,6 +164,9 @@ def clip_hull(vertices: np.ndarray, planes: list[tuple[np.ndarray, float]]) -> t
             return None
         if hull.volume <= 0:
             return None
+    v = np.asarray(hull.vertices)
+    if min_thickness > 0 and float(np.ptp((v - v.mean(0)) @ np.linalg.svd(v - v.mean(0))[2][-1])) < min_thickness:
+        return None
     return hull
 
 
@@ -179,7 +184,7 @@ def clear_overlaps(layout: AssetLayout, mjcf_path: str, assets_dir: str, s: Over
             break
         for name, planes in cuts.items():
             path = os.path.join(assets_dir, f"{name}.obj")
-            hull = clip_hull(np.asarray(trimesh.load(path, force="mesh", process=False).vertices), planes)
+            hull = clip_hull(np.asarray(trimesh.load(path, force="mesh", process=False).vertices), planes, gap)
             total += 1
             if hull is None:
                 dropped.append(f"{name}.obj")
