@@ -5,20 +5,22 @@ runs ``PASSES`` on it, in this order, each recording its decision under its key:
 
 1. ``pruned`` (result.selection): a movable part whose motion puts under ``prune.min_support`` of the
    canonical depth points on the other state's observed surface is dropped (its surfels become static);
-2. ``axis_snap`` (result.selection): joint axes aligned with the static body's frame where the depth and
+2. ``spin`` (result.selection): a hinged panel that turned about its own face normal becomes the slide
+   that fits as well (a half turn of a rectangle there lands where a slide does; gear.em.spin);
+3. ``axis_snap`` (result.selection): joint axes aligned with the static body's frame where the depth and
    the held-out views agree (gear.em.snap);
-3. ``merged_after_snap`` (result.selection): parts that the snap put on one joint are merged (gear.em.merge);
-4. ``split`` (result.selection): a part holding two bodies that moved by different amounts along its joint
+4. ``merged_after_snap`` (result.selection): parts that the snap put on one joint are merged (gear.em.merge);
+5. ``split`` (result.selection): a part holding two bodies that moved by different amounts along its joint
    (drawers pulled nearly alike, doors on one hinge line opened nearly alike) becomes two (gear.em.split);
-5. ``em`` (result.evidence): the selected model's joint types and rotation angles;
-6. ``free_space_relabel`` (result.evidence): a surfel that its part's motion puts in space the other
+6. ``em`` (result.evidence): the selected model's joint types and rotation angles;
+7. ``free_space_relabel`` (result.evidence): a surfel that its part's motion puts in space the other
    state's cameras see through moves to the nearest part whose motion does not (gear.em.relabel);
-7. ``unseen_relabel`` (result.evidence): among two or more hinged parts, a surfel takes the part whose
+8. ``unseen_relabel`` (result.evidence): among two or more hinged parts, a surfel takes the part whose
    motion decisively puts it on the other state's observed surface, and one that no motion shows is
    re-read from the shown surfels around it along the surfel graph (gear.em.relabel);
-8. ``degraded``: a movable part left with under ``prune.min_surfels`` surfels is dropped (result.degraded).
+9. ``degraded``: a movable part left with under ``prune.min_surfels`` surfels is dropped (result.degraded).
 
-Passes 1-4 and 7 need the other state's depth (2-3 also the canonical state's), 6 the free-space views; a pass
+Passes 1-5 and 8 need the other state's depth (3-4 also the canonical state's), 7 the free-space views; a pass
 that does not apply records nothing.
 """
 from __future__ import annotations
@@ -39,6 +41,7 @@ from gear.em.mstep import project_motions
 from gear.em.relabel import free_space_relabel, unseen_relabel
 from gear.em.settings import EMSettings
 from gear.em.snap import snap_joints
+from gear.em.spin import slide_for_spin
 from gear.em.split import split_parts
 from gear.em.state import EMInputs, EMState, drop_part, keep_parts
 from gear.maths import rotation_angle
@@ -125,6 +128,44 @@ def prune_unsupported(ctx: SelectionContext, state: EMState):
             log.warning("EM: movable part %d dropped: its motion matches %.4f%% of the depth points", k, 100 * share)
             state = drop_part(state, k, 0)
     return state, records[::-1]
+
+
+def spin_as_slide(ctx: SelectionContext, state: EMState):
+    """gear.em.spin: a revolute part that is a panel turned about its own face normal becomes the slide that
+    fits as well (and renders the held-out views as well). Record: per revolute part the angle, the panel
+    test, both costs and held-out losses, the decision."""
+    inp, s, dtype = ctx.inp, ctx.s, state.dqs.dtype
+    if not s.spin.enabled or inp.cloud_other is None or "revolute" not in state.types:
+        return None
+    src_p, src_n, surf = ctx.src
+    part_of = state.labels.numpy()[surf]  # [M] part of each depth point
+    T, types, angles = state.transforms(), list(state.types), list(state.angles)
+    records, loss = [], None
+    for k in range(1, state.num_parts):
+        if types[k] != "revolute":
+            continue
+        sel = part_of == k
+        slide, rec = slide_for_spin(src_p[sel], src_n[sel], inp.cloud_other, T[k], inp.scale, s.spin, s.icp.radii)
+        rec = {"part": k, **rec}
+        if slide is not None:
+            loss = ctx.heldout(state.labels, T, dtype) if loss is None else loss
+            T2 = T.copy()
+            T2[k] = slide
+            loss2 = ctx.heldout(state.labels, T2, dtype)
+            rec.update(heldout_turn=round(loss, 7), heldout_slide=round(loss2, 7))
+            if loss2 <= loss * (1.0 + s.spin.tolerance / 5.0):
+                log.info("EM: part %d turned %.1f deg in its own plane; read as a slide (cost %.3g vs %.3g)", k,
+                         rec["angle_deg"], rec["cost_slide"], rec["cost_turn"])
+                T, loss, types[k] = T2, loss2, "prismatic"
+                if len(angles) > k:
+                    angles[k] = 0.0
+            else:
+                rec["decision"] = "the turn renders the held-out views better"
+        records.append(rec)
+    if tuple(types) == tuple(state.types):
+        return state, records
+    dqs = project_motions(dq_from_matrix(torch.from_numpy(T)).to(dtype), tuple(types))
+    return EMState(state.logits, dqs, tuple(types), angles), records
 
 
 def _snaps(ctx: SelectionContext) -> bool:
@@ -228,6 +269,7 @@ def drop_small_parts(ctx: SelectionContext, state: EMState):
 
 PASSES: tuple[Pass, ...] = (
     Pass("pruned", "selection", prune_unsupported),
+    Pass("spin", "selection", spin_as_slide),
     Pass("axis_snap", "selection", snap_axes),
     Pass("merged_after_snap", "selection", merge_after_snap),
     Pass("split", "selection", split_along_joints),

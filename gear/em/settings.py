@@ -225,6 +225,32 @@ class SplitSettings:
 
 
 @dataclass(frozen=True)
+class SpinSettings:
+    """A panel that turned about its own face normal is read as a slide where a slide fits as well
+    (gear.em.spin): a rectangle turned half round about the normal through the middle of its path lands
+    exactly where the same rectangle slid along that path, so two states cannot tell a sliding panel from
+    that turn, and the slide is the motion furniture makes."""
+
+    enabled: bool = True
+    """On the selected iterate, every revolute part that spun in its own plane is tested as a slide."""
+    min_angle_deg: float = 60.0
+    """Only turns of at least this angle (a panel maps onto itself under a half turn, a square one under a
+    quarter turn too)."""
+    normal_deg: float = 20.0
+    """The turn's axis lies within this angle of the part's thinnest direction (its face normal)."""
+    flatness: float = 0.5
+    """The part is a panel: the spread of its depth points along their thinnest direction is under this
+    share of the spread along the middle one."""
+    tolerance: float = 0.05
+    """The slide is kept when its point-to-point cost (mean distance of the part's depth points to the other
+    state's, truncated at ``radius``) is at most the turn's times 1 + this, and its held-out render loss at
+    most the turn's times 1 + this / 5."""
+    radius: float = 0.02
+    """Truncation / correspondence radius of that cost, relative to the bounding diagonal (never below 3x
+    the other state's point spacing)."""
+
+
+@dataclass(frozen=True)
 class PruneSettings:
     """Movable parts that nothing supports are dropped after selection (their surfels become static)."""
 
@@ -288,6 +314,9 @@ class EMSettings:
     """Selection pass: the free-space relabel (``[em.free_space]``)."""
     unseen: UnseenSettings = field(default_factory=UnseenSettings)
     """Selection pass: labels of surfels no motion shows, re-read from the shown ones around them (``[em.unseen]``)."""
+    spin: SpinSettings = field(default_factory=SpinSettings)
+    """Selection pass: a panel that turned in its own plane is read as a slide where a slide fits as well
+    (``[em.spin]``)."""
     split: SplitSettings = field(default_factory=SplitSettings)
     """Selection pass: a part holding two bodies moved by different amounts along its joint is split
     (``[em.split]``)."""
