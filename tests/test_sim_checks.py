@@ -321,3 +321,25 @@ def test_cli_check_exit_codes(cabinet, tmp_path):
     assert any(f.startswith("kinematics:limits/door_hinge") for f in saved["failures"])
     assert runner.invoke(app, ["check", str(tmp_path / "nothing.urdf")]).exit_code == 2
     assert runner.invoke(app, ["check", bad, "--set", "check.no_such_field=1"]).exit_code == 2
+
+
+def test_the_servo_drive_reaches_a_hinge_with_dry_friction():
+    """A lid on a hinge with stiff dry friction (the exporter's friction constraint): the drive still puts
+    the lid where the joint value says; the friction would stall the servo short of it."""
+    import mujoco
+
+    from sim_checks import mujoco as mj
+    xml = """<mujoco><option timestep="0.002"/><worldbody><body name="base">
+      <body name="lid" pos="0 0 0.1"><joint name="hinge" type="hinge" axis="1 0 0" frictionloss="1.6"
+          damping="0.04" armature="0.01" solreffriction="0.004 1" solimpfriction="0.99 0.999 0.001"/>
+        <geom type="box" size="0.2 0.15 0.01" pos="0 0.15 0" mass="0.5"/></body></body></worldbody></mujoco>"""
+    spec = mujoco.MjSpec.from_string(xml)
+    mj.add_servos(spec, ["hinge"])
+    model = spec.compile()
+    X, _ = mj.drive(model, {"hinge": 0.0}, {"hinge": 2.9}, ["lid"], omega=2 * np.pi * 25, ramp_s=1.0,
+                    settle_s=1.0, feedforward=True)
+    d = mujoco.MjData(model)
+    mj.set_q(model, d, {"hinge": 2.9})
+    want = mj.link_poses(model, d, ["lid"])["lid"]
+    assert float(model.dof_frictionloss[0]) == 1.6  # the caller's model keeps its friction
+    assert np.allclose(X["lid"], want, atol=1e-5)
