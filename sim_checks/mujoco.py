@@ -167,8 +167,8 @@ def servo_step(model, data, targets: np.ndarray, kp: np.ndarray, feedforward: bo
 def drive(model, q_from: dict[str, float], q_to: dict[str, float], links, *, omega: float,
           ramp_s: float, settle_s: float, feedforward: bool) -> tuple[dict[str, np.ndarray], list[str]]:
     """Start at ``q_from``, ramp the servo targets linearly to ``q_to`` over ``ramp_s`` s, hold ``settle_s`` s
-    with gravity on; return the final link poses and notes (runtime warnings, contacts still active). ``model`` must carry ``add_servos``.
-    Joint dry friction is off for the drive: it asks where the joints put the links, and a finite-gain servo
+    with gravity on; return the final link poses and notes (runtime warnings, contacts still active).
+    ``model`` must carry ``add_servos``. Joint dry friction is off for the drive: it asks where the joints put the links, and a finite-gain servo
     stalls short of its target where the friction holds it (the friction itself is the physics rows' business)."""
     model = copy.copy(model)  # gains, integrator and friction are set on a private copy
     model.dof_frictionloss[:] = 0.0

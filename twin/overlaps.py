@@ -9,9 +9,10 @@ its contact excludes removed and parent-child filtering off; for every contact b
 not parent and child (the pairs the check tests) deeper than ``depth`` × the bounding diagonal, both hulls
 are clipped by one plane, ``gap`` apart: of the planes normal to a face of either hull or to the contact
 normal, each halving the span where the two overlap along it, the one that cuts the least volume from the
-two (``best_cut``; the contact normal alone can slice a thin door panel along its face). A convex hull clipped by
-a half-space is convex, so the cut hull is still one collision geom. The cut is made in the body frame, so it moves with the part at the
-other states. A hull clipped away entirely, or to a sliver thinner than ``gap``, is dropped.
+two (``best_cut``; the contact normal alone can slice a thin door panel along its face). A convex hull
+clipped by a half-space is convex, so the cut hull is still one collision geom. The cut is made in the body
+frame, so it moves with the part at the other states. A hull clipped away entirely, or to a sliver thinner
+than ``gap``, is dropped.
 """
 from __future__ import annotations
 
@@ -193,8 +194,8 @@ def clear_overlaps(layout: AssetLayout, mjcf_path: str, assets_dir: str, s: Over
                 write_obj_plain(path, hull)
         if dropped:
             gone = set(dropped)
-            layout = replace(layout, parts=tuple(replace(pa, collisions=tuple(f for f in pa.collisions if f not in gone))
-                                                 for pa in layout.parts))
+            layout = replace(layout, parts=tuple(
+                replace(pa, collisions=tuple(f for f in pa.collisions if f not in gone)) for pa in layout.parts))
         write_mjcf(layout, mjcf_path)
     else:
         left = find_cuts(layout, mjcf_path, depth, gap)[2]
