@@ -34,8 +34,10 @@ def slide_for_spin(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.
     normals ``src_n`` [M, 3], or None; the record). ``s``: ``SpinSettings``; ``radii``: the ICP's."""
     angle = rotation_angle(T)
     rec = {"angle_deg": round(float(np.degrees(angle)), 3)}
-    if angle < np.radians(s.min_angle_deg) or len(src) < 20:
+    if angle < np.radians(s.min_angle_deg):
         return None, {**rec, "decision": "small turn"}
+    if len(src) < 20:
+        return None, {**rec, "decision": "too few depth points"}
     normal, flat = panel_normal(src)
     axis = Rotation.from_matrix(T[:3, :3]).as_rotvec()
     axis = axis / max(np.linalg.norm(axis), 1e-12)
