@@ -87,14 +87,21 @@ def _probe(model, data, jid: int, q: float, moving: set[int], pts, zone: float) 
     return depth, low
 
 
-def hinge_headroom(mjcf_path: str, joint: str, q_open: float, diagonal: float, floor_z: float,
-                   s: LimitSettings) -> Headroom:
-    """Upper limit of hinge ``joint`` of the asset ``mjcf_path`` by the MuJoCo sweep (module doc)."""
+def relaxed_model(mjcf_path: str):
+    """The asset ``mjcf_path`` compiled with its contact excludes removed and parent-child filtering off:
+    every pair of bodies collides."""
     spec = mujoco.MjSpec.from_file(mjcf_path)
     for e in list(spec.excludes):
         spec.delete(e)
     model = spec.compile()
     model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
+    return model
+
+
+def hinge_headroom(mjcf_path: str, joint: str, q_open: float, diagonal: float, floor_z: float,
+                   s: LimitSettings) -> Headroom:
+    """Upper limit of hinge ``joint`` of the asset ``mjcf_path`` by the MuJoCo sweep (module doc)."""
+    model = relaxed_model(mjcf_path)
     data = mujoco.MjData(model)
     jid = model.joint(joint).id
     moving = subtree(model, int(model.jnt_bodyid[jid]))

@@ -26,6 +26,7 @@ import trimesh
 from scipy.spatial import ConvexHull
 
 from twin.convex import convex_hull
+from twin.headroom import relaxed_model
 from twin.layout import AssetLayout
 from twin.meshes import write_obj_plain
 from twin.mjcf import write_mjcf
@@ -46,16 +47,6 @@ class OverlapReport:
     """'part_a/part_b at state: depth m' of every overlap found in the first round."""
     left: float
     """The deepest overlap left after the last round (m; 0: none deeper than ``depth``)."""
-
-
-def _compiled(mjcf_path: str):
-    """The asset compiled with its contact excludes removed and parent-child filtering off."""
-    spec = mujoco.MjSpec.from_file(mjcf_path)
-    for e in list(spec.excludes):
-        spec.delete(e)
-    model = spec.compile()
-    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
-    return model
 
 
 def _set_state(model, data, layout: AssetLayout, state: str) -> None:
@@ -107,7 +98,7 @@ def find_cuts(layout: AssetLayout, mjcf_path: str, depth: float, gap: float, see
     """(collision geom name -> half-spaces (n [3], d) in its body frame, keep n·x <= d; 'a/b at s: depth'
     per overlapping body pair; the deepest overlap) over the observed states of the asset ``mjcf_path``.
     Each overlapping hull pair is cut by ``best_cut``."""
-    model = _compiled(mjcf_path)
+    model = relaxed_model(mjcf_path)
     data = mujoco.MjData(model)
     rng = np.random.default_rng(seed)
     collision = {f[: -len(".obj")] for pa in layout.parts for f in pa.collisions}
