@@ -129,12 +129,9 @@ def cast(model, data, origins: np.ndarray, vecs: np.ndarray, group: int,
     body = np.full(len(origins), -1, np.int64)
     N = np.zeros((len(origins), 3))
     for i, (o, v) in enumerate(zip(origins, vecs)):
-        d = mujoco.mj_ray(model, data, o, v, mask, 1, -1, gid, nrm) if normals else \
-            mujoco.mj_ray(model, data, o, v, mask, 1, -1, gid)
+        d = mujoco.mj_ray(model, data, o, v, mask, 1, -1, gid, nrm)
         if d >= 0:
-            t[i], body[i] = d, model.geom_bodyid[gid[0]]
-            if normals:
-                N[i] = nrm
+            t[i], body[i], N[i] = d, model.geom_bodyid[gid[0]], nrm
     return (t, body, N) if normals else (t, body)
 
 
