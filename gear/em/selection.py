@@ -12,16 +12,18 @@ runs ``PASSES`` on it, in this order, each recording its decision under its key:
 4. ``merged_after_snap`` (result.selection): parts that the snap put on one joint are merged (gear.em.merge);
 5. ``split`` (result.selection): a part holding two bodies that moved by different amounts along its joint
    (drawers pulled nearly alike, doors on one hinge line opened nearly alike) becomes two (gear.em.split);
-6. ``em`` (result.evidence): the selected model's joint types and rotation angles;
-7. ``free_space_relabel`` (result.evidence): a surfel that its part's motion puts in space the other
+6. ``absorbed`` (result.selection): a movable part that a touching part or the static body explains as well
+   in the other state's views joins it (a surface one state hides can take any motion; gear.em.absorb);
+7. ``em`` (result.evidence): the selected model's joint types and rotation angles;
+8. ``free_space_relabel`` (result.evidence): a surfel that its part's motion puts in space the other
    state's cameras see through moves to the nearest part whose motion does not (gear.em.relabel);
-8. ``unseen_relabel`` (result.evidence): among two or more hinged parts, a surfel takes the part whose
+9. ``unseen_relabel`` (result.evidence): among two or more hinged parts, a surfel takes the part whose
    motion decisively puts it on the other state's observed surface, and one that no motion shows is
    re-read from the shown surfels around it along the surfel graph (gear.em.relabel);
-9. ``degraded``: a movable part left with under ``prune.min_surfels`` surfels is dropped (result.degraded).
+10. ``degraded``: a movable part left with under ``prune.min_surfels`` surfels is dropped (result.degraded).
 
-Passes 1-5 and 8 need the other state's depth (3-4 also the canonical state's), 7 the free-space views; a pass
-that does not apply records nothing.
+Passes 1-5 and 9 need the other state's depth (3-4 also the canonical state's), 6 the other state's views, 8
+the free-space views; a pass that does not apply records nothing.
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ from typing import Callable, Literal
 import numpy as np
 import torch
 
+from gear.em.absorb import LocalComparer, PixelTolerances, absorb_parts, decision_views
 from gear.em.blend import heldout_loss
 from gear.em.dualquat import dq_from_matrix
 from gear.em.icp import match_radius, matched_residuals
@@ -219,6 +222,27 @@ def split_along_joints(ctx: SelectionContext, state: EMState):
     return EMState(state.logits, dqs, types, angles).with_labels(labels, s.logit_init), rec
 
 
+def absorb_explained(ctx: SelectionContext, state: EMState):
+    """gear.em.absorb: a movable part that a touching part or the static body explains as well, on the pixels
+    of the other state's views where the two renders differ, joins it (the last movable part stays). Record:
+    per part tested its neighbours' errors and the decision."""
+    inp, s = ctx.inp, ctx.s
+    a = s.absorb
+    if not a.enabled or state.num_parts <= 2:
+        return None
+    train = inp.train_at(s.resolution_scale)[1] if a.views > 0 else None
+    tol = PixelTolerances(rgb=a.pixel_rgb, alpha=a.pixel_alpha, depth=a.pixel_depth * inp.scale)
+    comparer = LocalComparer(ctx.surfels, state.dqs, decision_views(inp.test[1], train, a.views), tol)
+    labels, rec, gone = absorb_parts(ctx.means, state.labels.numpy(), ctx.spacing * s.connectivity.radius,
+                                     state.num_parts, comparer, a.tolerance)
+    if not gone:
+        return state, rec
+    keep = [k for k in range(state.num_parts) if k not in gone]
+    remap = np.zeros(state.num_parts, dtype=np.int64)
+    remap[keep] = np.arange(len(keep))
+    return keep_parts(state, keep).with_labels(remap[labels], s.logit_init), rec
+
+
 def record_model(ctx: SelectionContext, state: EMState):
     """The selected model's joint types and rotation angles (before the label passes)."""
     return state, {"rotation_deg": state.angles, "joint_types": list(state.types)}
@@ -273,6 +297,7 @@ PASSES: tuple[Pass, ...] = (
     Pass("axis_snap", "selection", snap_axes),
     Pass("merged_after_snap", "selection", merge_after_snap),
     Pass("split", "selection", split_along_joints),
+    Pass("absorbed", "selection", absorb_explained),
     Pass("em", "evidence", record_model),
     Pass("free_space_relabel", "evidence", relabel_free_space),
     Pass("unseen_relabel", "evidence", relabel_unseen),

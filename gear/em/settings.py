@@ -251,6 +251,30 @@ class SpinSettings:
 
 
 @dataclass(frozen=True)
+class AbsorbSettings:
+    """A movable part that a touching part, or the static body, explains as well in the other state's views
+    is not a part of its own (gear.em.absorb): a surface one state hides can follow any motion that lands
+    it on some observed surface or out of sight."""
+
+    enabled: bool = True
+    """After the split, every movable part is tested against its touching neighbours, smallest first."""
+    tolerance: float = 0.2
+    """A part joins its best neighbour when that model's error on the pixels where the two renders differ
+    is at most 1 + this times the current model's (a real part moved the wrong way costs several times more
+    there: its observed surface is left bare, or it lands in seen free space)."""
+    views: int = 16
+    """Train views of the other state used besides the held-out ones (evenly spaced; 0 = held-out only): a
+    few held-out views at the EM resolution leave a small part a handful of differing pixels."""
+    pixel_depth: float = 0.01
+    """Two renders differ at a pixel when their depths differ by this fraction of the bounding diagonal; it
+    is also the depth error that counts as a full miss."""
+    pixel_rgb: float = 0.1
+    """... or their mean colours differ by this much (0-1) ..."""
+    pixel_alpha: float = 0.3
+    """... or their opacities by this much."""
+
+
+@dataclass(frozen=True)
 class PruneSettings:
     """Movable parts that nothing supports are dropped after selection (their surfels become static)."""
 
@@ -320,5 +344,8 @@ class EMSettings:
     split: SplitSettings = field(default_factory=SplitSettings)
     """Selection pass: a part holding two bodies moved by different amounts along its joint is split
     (``[em.split]``)."""
+    absorb: AbsorbSettings = field(default_factory=AbsorbSettings)
+    """Selection pass: a movable part that a touching part or the static body explains as well is absorbed
+    (``[em.absorb]``)."""
     prune: PruneSettings = field(default_factory=PruneSettings)
     """Selection passes: unsupported and too small movable parts are dropped (``[em.prune]``)."""
