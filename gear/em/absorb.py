@@ -4,11 +4,11 @@ well is not a part of its own.
 Two states show a surface only where the cameras see it. A surface that one state hides (a drawer's side
 wall inside the carcass, a shelf behind a closed door) is free to follow any motion that lands it on some
 observed surface or out of sight, and the EM can give it a motion of its own: a part that nothing needs.
-The test is in the other state's views (all held-out ones and a few train ones), on the pixels where the two models' renders differ: the
-part joins its best neighbour (a touching movable part, or the static body) when that model's error there
-is at most ``1 + tolerance`` times the current model's. A real part moved with the wrong motion leaves its
-observed surface uncovered or lands in seen free space, so its error there is far higher; a part that no
-view sees differently is kept (no view tells).
+The test is in the other state's views (all held-out ones and a few train ones), on the pixels where the two
+models' renders differ: the part joins its best neighbour (a touching movable part, or the static body) when
+that model's error there is at most ``1 + tolerance`` times the current model's. A real part moved with the
+wrong motion leaves its observed surface uncovered or lands in seen free space, so its error there is far
+higher; a part that no view sees differently is kept (no view tells).
 """
 from __future__ import annotations
 
