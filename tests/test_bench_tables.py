@@ -57,3 +57,23 @@ def test_the_gt_diagonal_reads_a_capture_given_by_a_relative_path(tmp_path, monk
     monkeypatch.chdir(tmp_path)
     assert gt_diagonal(str(obj)) == pytest.approx(3.0, rel=1e-6)
     assert gt_diagonal("obj") == pytest.approx(3.0, rel=1e-6)
+
+
+def test_given_folders_take_their_family_from_the_synth_record(tmp_path):
+    """``--objects`` folders made by ``gear-twin synth --random`` are counted under their family (the name in
+    gt/synth.json); a folder without that record, or with a record that names none, is '-'."""
+    import json
+
+    from gear_twin.bench.options import SuiteOptions
+    from gear_twin.bench.suite import plan
+
+    made, bare, plain = tmp_path / "made", tmp_path / "bare", tmp_path / "plain"
+    for d in (made, bare, plain):
+        d.mkdir()
+    (made / "gt").mkdir()
+    (made / "gt" / "synth.json").write_text(json.dumps({"object": "counter_7", "family": "counter"}))
+    (plain / "gt").mkdir()
+    (plain / "gt" / "synth.json").write_text(json.dumps({"object": "fridge"}))
+    objs = plan(SuiteOptions(objects=(str(made), str(bare), str(plain))), str(tmp_path / "out"))
+    assert [o.family for o in objs] == ["counter", "-", "-"]
+    assert all(o.seed is None for o in objs)  # a given folder is never synthesized

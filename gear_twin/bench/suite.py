@@ -49,9 +49,20 @@ def plan(o: SuiteOptions, out: str) -> list[SuiteObject]:
     """The suite's objects: the split's (family, seed) pairs, or the given capture folders."""
     if o.objects:
         names = unique_names(list(o.objects))
-        return [SuiteObject(n, os.path.abspath(p)) for n, p in zip(names, o.objects)]
+        return [SuiteObject(n, os.path.abspath(p), recorded_family(p)) for n, p in zip(names, o.objects)]
     return [SuiteObject(f"{fam}-{seed}", os.path.join(out, "captures", f"{fam}-{seed}"), fam, seed)
             for fam, seed in split_objects(o.split, o.n, list(o.families) if o.families else None)]
+
+
+def recorded_family(capture: str) -> str:
+    """The family a capture made by ``gear-twin synth --random`` records in ``gt/synth.json`` (for the
+    per-family table only), '-' for any other folder."""
+    try:
+        with open(os.path.join(capture, "gt", "synth.json")) as f:
+            family = json.load(f).get("family")
+    except (OSError, ValueError, AttributeError):
+        return "-"
+    return family if isinstance(family, str) and family else "-"
 
 
 def synthesize(objs: list[SuiteObject], o: SuiteOptions, say: Callable[[str], None]) -> list[str]:
