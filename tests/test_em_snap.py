@@ -127,3 +127,42 @@ def test_orthogonal_triad_averages_the_faces():
     assert orthogonal_triad(n[:1], np.ones(1)) is None
     tilted = np.stack([[0, 0, 1.0], [0, np.sin(0.5), np.cos(0.5)]])  # no perpendicular pair
     assert orthogonal_triad(tilted, np.ones(2)) is None
+
+
+def _split_door(split: bool):
+    """The door of ``_scene`` as two halves (parts 1, 2) that a split left on one drifted hinge line (0.4°
+    off), run through gear.em.selection.snap_pieces with the split's record saying it was kept or not."""
+    from types import SimpleNamespace
+
+    import torch
+
+    from gear.em.dualquat import dq_from_matrix
+    from gear.em.selection import snap_pieces
+    from gear.em.state import EMState, logits_from_labels
+
+    src, src_n, labels, cloud, T_true, axis = _scene(1.0)
+    labels = labels.copy()
+    labels[(labels == 1) & (src[:, 0] > 0.25)] = 2  # the door's far half is the split's new piece
+    T_free = _tilt(T_true, 0.4, src[labels > 0].mean(0))
+    dqs = dq_from_matrix(torch.from_numpy(np.stack([np.eye(4), T_free, T_free])))
+    state = EMState(logits_from_labels(torch.from_numpy(labels).long(), 3, 10.0), dqs, (None, "revolute", "revolute"),
+                    [])
+    ctx = SimpleNamespace(src=(src, src_n, np.arange(len(src))), s=SETTINGS,
+                          inp=SimpleNamespace(cloud_other=cloud, cloud_canonical=cloud, scale=1.5),
+                          heldout=lambda lab, T, dtype: 1.0)
+    rec = [{"part": 1, "split": split, **({"new_part": 2} if split else {})}]
+    out, rec = snap_pieces(ctx, state, rec)
+    return out.transforms(), rec, T_free, axis, src[labels > 0].mean(0)
+
+
+def test_the_pieces_of_a_kept_split_are_snapped_again():
+    T, rec, _, axis, center = _split_door(True)
+    assert [e["part"] for e in rec[0]["axis_snap"]] == [1, 2] and all(e["accepted"] for e in rec[0]["axis_snap"])
+    for k in (1, 2):
+        est = joint_from_transform(T[k], center, np.radians(10.0), "revolute")
+        assert np.degrees(np.arccos(min(1.0, abs(est.axis @ axis)))) < 0.02
+
+
+def test_without_a_kept_split_nothing_is_snapped_again():
+    T, rec, T_free, _, _ = _split_door(False)
+    assert "axis_snap" not in rec[0] and np.allclose(T[1], T_free, atol=1e-6) and np.allclose(T[2], T_free, atol=1e-6)

@@ -11,7 +11,8 @@ runs ``PASSES`` on it, in this order, each recording its decision under its key:
    the held-out views agree (gear.em.snap);
 4. ``merged_after_snap`` (result.selection): parts that the snap put on one joint are merged (gear.em.merge);
 5. ``split`` (result.selection): a part holding two bodies that moved by different amounts along its joint
-   (drawers pulled nearly alike, doors on one hinge line opened nearly alike) becomes two (gear.em.split);
+   (drawers pulled nearly alike, doors on one hinge line opened nearly alike) becomes two (gear.em.split),
+   and the pieces' axes go through the snap of 3 again, now that each is one body;
 6. ``absorbed`` (result.selection): a movable part that a touching part or the static body explains as well
    in the other state's views joins it (a surface one state hides can take any motion; gear.em.absorb);
 7. ``em`` (result.evidence): the selected model's joint types and rotation angles;
@@ -219,7 +220,29 @@ def split_along_joints(ctx: SelectionContext, state: EMState):
     if angles:  # the new parts' rotation angles, as the classification records them
         angles += [float(np.degrees(rotation_angle(T[k]))) for k in range(state.num_parts, len(types))]
     dqs = project_motions(dq_from_matrix(torch.from_numpy(T)).to(dtype), types)
-    return EMState(state.logits, dqs, types, angles).with_labels(labels, s.logit_init), rec
+    out = EMState(state.logits, dqs, types, angles).with_labels(labels, s.logit_init)
+    return snap_pieces(ctx, out, rec)
+
+
+def snap_pieces(ctx: SelectionContext, state: EMState, split_records: list[dict]):
+    """The axis snap again, on the pieces of every kept split (each kept split's record gets its pieces'
+    snap entries under 'axis_snap'). Before the split the part's motion was a compromise between two
+    bodies, which can tilt its joint off the frame by more than the snap accepts; the pieces keep that
+    joint line, and each is now one body that the snap's test is meant for."""
+    kept = [r for r in split_records if r.get("split")]
+    pieces = frozenset(p for r in kept for p in (r["part"], r["new_part"]))
+    if not _snaps(ctx) or not pieces:
+        return state, split_records
+    dtype, labels = state.dqs.dtype, state.labels
+    T, snap = snap_joints(ctx.src[0], ctx.src[1], labels.numpy()[ctx.src[2]], state.transforms(), state.types,
+                          ctx.inp.cloud_other, ctx.inp.scale, ctx.s, lambda T: ctx.heldout(labels, T, dtype),
+                          parts=pieces)
+    for r in kept:
+        r["axis_snap"] = [e for e in snap["parts"] if e["part"] in (r["part"], r["new_part"])]
+    if not any(e["accepted"] for e in snap["parts"]):
+        return state, split_records
+    dqs = project_motions(dq_from_matrix(torch.from_numpy(T)).to(dtype), state.types)
+    return EMState(state.logits, dqs, state.types, state.angles), split_records
 
 
 def absorb_explained(ctx: SelectionContext, state: EMState):

@@ -187,14 +187,15 @@ def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: Join
 
 
 def snap_joints(src: np.ndarray, src_n: np.ndarray, src_l: np.ndarray, transforms: np.ndarray, types: tuple,
-                cloud: DepthCloud, scale: float, s: EMSettings, heldout) -> tuple[np.ndarray, dict]:
+                cloud: DepthCloud, scale: float, s: EMSettings, heldout,
+                parts: frozenset[int] | None = None) -> tuple[np.ndarray, dict]:
     """Align each movable part's joint axis with the static frame where the data agree.
 
     src / src_n / src_l: the canonical state's depth points [N, 3], normals [N, 3] and part labels [N]
     (label 0 = static gives the frame); transforms [K+1, 4, 4] the chosen motions (canonical -> other);
     types the joint type per part; ``heldout`` maps [K+1, 4, 4] motions to the held-out render loss.
-    ``s`` is the EMSettings (axis_snap, icp.radii, icp.iters, prismatic_threshold_deg).
-    Returns (transforms, record)."""
+    ``s`` is the EMSettings (axis_snap, icp.radii, icp.iters, prismatic_threshold_deg); ``parts``: the movable
+    parts to test (default all). Returns (transforms, record)."""
     dirs, planes = static_frame(src[src_l == 0], cloud.spacing, src_n[src_l == 0])
     rec: dict = {"frame_planes": planes, "frame_directions": len(dirs), "parts": []}
     out = np.array(transforms, dtype=np.float64)
@@ -203,7 +204,7 @@ def snap_joints(src: np.ndarray, src_n: np.ndarray, src_l: np.ndarray, transform
     radius = match_radius(cloud, min(s.icp.radii), scale)
     for k in range(1, len(out)):
         sel = src_l == k
-        if types[k] is None or sel.sum() < 10:
+        if types[k] is None or sel.sum() < 10 or (parts is not None and k not in parts):
             continue
         est = joint_from_transform(out[k], src[sel].mean(0), np.radians(s.prismatic_threshold_deg), types[k])
         d, ang = nearest_direction(est.axis, dirs)
