@@ -1,7 +1,7 @@
 """A build that uses its own check: when the first asset fails, build again with the next strategy and keep
 the attempt the check likes best. The verdict stays honest: the asset kept is the first attempt that
-passes, else the one that reproduces the capture best, then with the fewest failed checks (``best``;
-still marked FAILED), and build.json lists every attempt with its parts, verdict and time. Ground truth
+passes, else the one that reproduces the capture best (a part dropped only where the held-out views do not
+render worse without it), then with the fewest failed checks (``best``; still marked FAILED), and build.json lists every attempt with its parts, verdict and time. Ground truth
 is never read.
 
 Strategies (``BuildSettings.retry``):
@@ -82,7 +82,8 @@ def heldout(attempt: Attempt) -> float | None:
 def best(attempts: list[Attempt]) -> Attempt:
     """The first attempt that passed, else the one with the fewest failed ``observed`` checks (renders
     against the capture), then one that is not ``fewer_parts``, then the fewest failed checks, the
-    earliest on a tie.
+    earliest on a tie. A failing ``fewer_parts`` attempt whose held-out render loss is higher than the first
+    attempt's is not a candidate.
 
     A model that does not reproduce the capture (a door merged into the carcass) is worse than one that
     does but whose parts clash in the simulator, however many rows each fails. ``fewer_parts`` drops a
@@ -90,12 +91,22 @@ def best(attempts: list[Attempt]) -> Attempt:
     that selection, never the row count: two doors found as two parts fail a penetration row per pair that
     one part holding both doors cannot. The held-out render loss (``heldout``, in build.json) does not
     decide either: with the same budget, the two readings of one drawer bank came within 0.05% of each
-    other, and a ``budget`` attempt's loss is lower for its longer fit whatever its part count."""
+    other, and a ``budget`` attempt's loss is lower for its longer fit whatever its part count. It vetoes:
+    a model one part short that renders the held-out views worse than the first attempt (same budget) did
+    not show that part to be spurious, even where it fails fewer rows (a per-part depth row cannot fail on a
+    part that is not there)."""
     passed = [a for a in attempts if a.report.passed]
     if passed:
         return passed[0]
-    return min(attempts, key=lambda a: (sum(c.group == "observed" for c in a.report.failures),
-                                        a.strategy == "fewer_parts", len(a.report.failures)))
+    ref = heldout(attempts[0])
+
+    def vetoed(a: Attempt) -> bool:
+        loss = heldout(a)
+        return a.strategy == "fewer_parts" and a is not attempts[0] and None not in (loss, ref) and loss > ref
+
+    return min([a for a in attempts if not vetoed(a)],
+               key=lambda a: (sum(c.group == "observed" for c in a.report.failures), a.strategy == "fewer_parts",
+                              len(a.report.failures)))
 
 
 ASSET_ENTRIES = ("result", "check", "assets", "README.md", "export_report.json", "scene.xml")

@@ -34,3 +34,15 @@ def test_fewer_parts_wins_only_on_the_capture():
     budget = _attempt("budget", ["physics", "physics"], heldout=0.02)
     assert best([two, one, budget]).strategy == "budget"  # then the rows, between the others
     assert best([one]).strategy == "fewer_parts"
+
+
+def test_fewer_parts_that_renders_the_held_out_views_worse_is_not_kept():
+    """Five drawers found, one failing a per-part depth row; one drawer fewer passes that row but renders the
+    held-out views worse (the same budget, so the losses compare): the part the selection kept stays."""
+    first = _attempt("first", ["observed", "interaction"], heldout=0.025232)
+    fewer = _attempt("fewer_parts", ["interaction"], heldout=0.025554)
+    budget = _attempt("budget", ["observed", "interaction"], heldout=0.024695)
+    assert best([first, fewer, budget]).strategy == "first"
+    as_well = _attempt("fewer_parts", ["interaction"], heldout=0.025232)
+    assert best([first, as_well, budget]).strategy == "fewer_parts"  # no worse on the views: the capture decides
+    assert best([_attempt("first", ["observed"]), fewer]).strategy == "fewer_parts"  # no loss recorded: as before
