@@ -166,3 +166,23 @@ def test_the_pieces_of_a_kept_split_are_snapped_again():
 def test_without_a_kept_split_nothing_is_snapped_again():
     T, rec, T_free, _, _ = _split_door(False)
     assert "axis_snap" not in rec[0] and np.allclose(T[1], T_free, atol=1e-6) and np.allclose(T[2], T_free, atol=1e-6)
+
+
+def test_a_plane_a_little_off_the_frame_is_no_direction_of_its_own():
+    """A seventh plane inside the body, its normal 1.7° off the y axis (a warped shelf, a noisy face): it
+    votes for y and is not a frame direction, so a drawer's slide drifted 6.9° towards it snaps onto y."""
+    rng = np.random.default_rng(1)
+    step = 0.01
+    body, body_n = _box([0, 0, 0], [1.0, 0.6, 0.8], step, rng)
+    g = np.stack(np.meshgrid(np.arange(0.3, 0.7, step), np.arange(0.2, 0.6, step), indexing="ij"), -1).reshape(-1, 2)
+    t = np.radians(1.7)
+    patch = np.stack([g[:, 0], 0.3 + np.sin(t) * (g[:, 1] - 0.4), g[:, 1]], -1)  # normal (0, cos t, -sin t)
+    patch_n = np.tile([0.0, np.cos(t), -np.sin(t)], (len(patch), 1))
+    dirs, planes = static_frame(np.concatenate([body, patch]), step, np.concatenate([body_n, patch_n]))
+    assert any(abs(abs(p["normal"][1]) - np.cos(t)) < 1e-3 for p in planes)  # the patch was found as a plane
+    for d in dirs:
+        ang = np.degrees(np.arccos(np.clip(np.abs(d), 0.0, 1.0).max()))
+        assert ang < 0.2 or ang > 5.0, d
+    drift = np.array([0.0, np.cos(np.radians(6.9)), -np.sin(np.radians(6.9))])
+    d, ang = nearest_direction(drift, dirs)
+    assert abs(d[1]) > np.cos(np.radians(0.2)) and abs(ang - 6.9) < 0.3

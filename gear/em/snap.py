@@ -25,6 +25,11 @@ from gear.maths import JointFit, joint_from_transform
 log = logging.getLogger(__name__)
 
 
+TRIAD_TOL_DEG = 5.0
+"""A plane normal within this angle of a frame axis votes for it (``orthogonal_triad``) and is not a frame
+direction of its own (``static_frame``)."""
+
+
 def static_frame(points: np.ndarray, spacing: float, normals: np.ndarray | None = None, max_planes: int = 8,
                  min_frac: float = 0.03, seed: int = 0) -> tuple[np.ndarray, list[dict]]:
     """Directions of the static body's frame from its observed points [N, 3] (normals [N, 3] optional).
@@ -34,7 +39,8 @@ def static_frame(points: np.ndarray, spacing: float, normals: np.ndarray | None 
     normal agrees within 20°: the strip of a perpendicular face along the plane's edge would tilt it).
     The frame is then fitted to all perpendicular faces at once (``orthogonal_triad``). Returns
     (directions [M, 3]: the triad's axes, the plane normals, then the edge directions (cross products)
-    of nearly perpendicular pairs, without repeats; plane records)."""
+    of nearly perpendicular pairs, without repeats and without those within ``TRIAD_TOL_DEG`` of a triad
+    axis; plane records)."""
     import open3d as o3d  # slow: ~2 s import, only the plane RANSAC of the axis snap needs it
 
     if len(points) < 100:
@@ -60,15 +66,20 @@ def static_frame(points: np.ndarray, spacing: float, normals: np.ndarray | None 
         rest = rest.select_by_index(inl, invert=True)
         keep = np.delete(keep, inl)
     triad = orthogonal_triad(np.array(plane_n).reshape(-1, 3), np.array([r["points"] for r in records], float))
-    dirs = ([] if triad is None else list(triad)) + list(plane_n)
+    axes = [] if triad is None else list(triad)
+    dirs = list(plane_n)
     for i in range(len(plane_n)):
         for j in range(i + 1, len(plane_n)):
             c = np.cross(plane_n[i], plane_n[j])
             if np.linalg.norm(c) > np.sin(np.radians(60.0)):
                 dirs.append(c / np.linalg.norm(c))
-    out: list[np.ndarray] = []
-    for d in dirs:  # drop repeats (within 0.5°), keeping the earlier (better supported) one
-        if all(abs(float(d @ e)) < np.cos(np.radians(0.5)) for e in out):
+    out: list[np.ndarray] = list(axes)
+    for d in dirs:
+        # a face (or edge) that voted for a triad axis is that axis: the triad is their joint fit, and a plane a
+        # degree or two off it (a noisy or warped face) is no direction of its own to snap a joint to
+        if any(abs(float(d @ e)) > np.cos(np.radians(TRIAD_TOL_DEG)) for e in axes):
+            continue
+        if all(abs(float(d @ e)) < np.cos(np.radians(0.5)) for e in out):  # drop repeats, keep the earlier
             out.append(d)
     return np.array(out).reshape(-1, 3), records
 
@@ -79,7 +90,7 @@ def _plane_normal(P: np.ndarray) -> np.ndarray:
     return V[:, 0]
 
 
-def orthogonal_triad(normals: np.ndarray, weights: np.ndarray, tol_deg: float = 5.0) -> np.ndarray | None:
+def orthogonal_triad(normals: np.ndarray, weights: np.ndarray, tol_deg: float = TRIAD_TOL_DEG) -> np.ndarray | None:
     """[3, 3] rows: the orthonormal frame that best fits plane normals [P, 3] (weights [P], e.g. inlier
     counts) when the body has at least two perpendicular planes (a box-like body), else None.
 
