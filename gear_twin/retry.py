@@ -1,8 +1,8 @@
 """A build that uses its own check: when the first asset fails, build again with the next strategy and keep
 the attempt the check likes best. The verdict stays honest: the asset kept is the first attempt that
 passes, else the one that reproduces the capture best (a part dropped only where the held-out views do not
-render worse without it), then with the fewest failed checks (``best``; still marked FAILED), and build.json lists every attempt with its parts, verdict and time. Ground truth
-is never read.
+render worse without it), then with the fewest failed checks (``best``; still marked FAILED), and build.json
+lists every attempt with its parts, verdict and time. Ground truth is never read.
 
 Strategies (``BuildSettings.retry``):
 - ``fewer_parts``: the reconstruction's next-best model, one movable part fewer (``--num-parts K-1``): the
