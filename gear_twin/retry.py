@@ -102,7 +102,7 @@ def best(attempts: list[Attempt]) -> Attempt:
 
     def vetoed(a: Attempt) -> bool:
         loss = heldout(a)
-        return a.strategy == "fewer_parts" and a is not attempts[0] and None not in (loss, ref) and loss > ref
+        return a.strategy == "fewer_parts" and None not in (loss, ref) and loss > ref
 
     return min([a for a in attempts if not vetoed(a)],
                key=lambda a: (sum(c.group == "observed" for c in a.report.failures), a.strategy == "fewer_parts",

@@ -182,10 +182,16 @@ def snap_axes(ctx: SelectionContext, state: EMState):
     Record: gear.em.snap.snap_joints's."""
     if not _snaps(ctx):
         return None
-    inp, s, dtype = ctx.inp, ctx.s, state.dqs.dtype
-    labels = state.labels
+    return _snapped(ctx, state)
+
+
+def _snapped(ctx: SelectionContext, state: EMState, parts: frozenset[int] | None = None):
+    """gear.em.snap.snap_joints on ``parts`` (default all movable ones): (the state with the motions it
+    returns, its record)."""
+    dtype, labels = state.dqs.dtype, state.labels
     T, rec = snap_joints(ctx.src[0], ctx.src[1], labels.numpy()[ctx.src[2]], state.transforms(), state.types,
-                         inp.cloud_other, inp.scale, s, lambda T: ctx.heldout(labels, T, dtype))
+                         ctx.inp.cloud_other, ctx.inp.scale, ctx.s, lambda T: ctx.heldout(labels, T, dtype),
+                         parts=parts)
     dqs = project_motions(dq_from_matrix(torch.from_numpy(T)).to(dtype), state.types)
     return EMState(state.logits, dqs, state.types, state.angles), rec
 
@@ -233,16 +239,10 @@ def snap_pieces(ctx: SelectionContext, state: EMState, split_records: list[dict]
     pieces = frozenset(p for r in kept for p in (r["part"], r["new_part"]))
     if not _snaps(ctx) or not pieces:
         return state, split_records
-    dtype, labels = state.dqs.dtype, state.labels
-    T, snap = snap_joints(ctx.src[0], ctx.src[1], labels.numpy()[ctx.src[2]], state.transforms(), state.types,
-                          ctx.inp.cloud_other, ctx.inp.scale, ctx.s, lambda T: ctx.heldout(labels, T, dtype),
-                          parts=pieces)
+    snapped, snap = _snapped(ctx, state, pieces)
     for r in kept:
         r["axis_snap"] = [e for e in snap["parts"] if e["part"] in (r["part"], r["new_part"])]
-    if not any(e["accepted"] for e in snap["parts"]):
-        return state, split_records
-    dqs = project_motions(dq_from_matrix(torch.from_numpy(T)).to(dtype), state.types)
-    return EMState(state.logits, dqs, state.types, state.angles), split_records
+    return (snapped if any(e["accepted"] for e in snap["parts"]) else state), split_records
 
 
 def absorb_explained(ctx: SelectionContext, state: EMState):
@@ -260,10 +260,7 @@ def absorb_explained(ctx: SelectionContext, state: EMState):
                                      state.num_parts, comparer, a.tolerance)
     if not gone:
         return state, rec
-    keep = [k for k in range(state.num_parts) if k not in gone]
-    remap = np.zeros(state.num_parts, dtype=np.int64)
-    remap[keep] = np.arange(len(keep))
-    return keep_parts(state, keep).with_labels(remap[labels], s.logit_init), rec
+    return _renumbered(state, [k for k in range(state.num_parts) if k not in gone], labels, s.logit_init), rec
 
 
 def record_model(ctx: SelectionContext, state: EMState):
@@ -309,9 +306,15 @@ def drop_small_parts(ctx: SelectionContext, state: EMState):
         keep.append(k)
     if len(keep) == state.num_parts:
         return state, notes
-    remap = np.zeros(state.num_parts, dtype=np.int64)  # dropped parts fall back to static
+    return _renumbered(state, keep, labels, ctx.s.logit_init), notes
+
+
+def _renumbered(state: EMState, keep: list[int], labels: np.ndarray, magnitude: float) -> EMState:
+    """Only parts ``keep`` (ascending, 0 included), renumbered 0..len-1, with hard masks from ``labels`` [N]
+    (a surfel still labelled with a part not kept falls back to static)."""
+    remap = np.zeros(state.num_parts, dtype=np.int64)
     remap[keep] = np.arange(len(keep))
-    return keep_parts(state, keep).with_labels(remap[labels], ctx.s.logit_init), notes
+    return keep_parts(state, keep).with_labels(remap[labels], magnitude)
 
 
 PASSES: tuple[Pass, ...] = (
