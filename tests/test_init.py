@@ -137,6 +137,28 @@ def test_coarse_init_drawer(tmp_path):
     assert ci.joint_types == ("prismatic",)
 
 
+def _grid_plane(x0, x1, y0, y1, z, step=0.006):
+    x, y = np.meshgrid(np.arange(x0, x1, step), np.arange(y0, y1, step))
+    return np.stack([x.ravel(), y.ravel(), np.full(x.size, z)], 1)
+
+
+def test_coarse_init_panel_moved_out_of_sight():
+    """A sliding panel on the back track runs behind the still front panel: the strip it left is seen
+    through in the other state, but no landing of it is on surface that state sees as new, so the
+    coverage test rejects every motion. With nothing else moving, the panel is accepted without that test,
+    and the build is told (a degradation); a capture where nothing moved still yields no part."""
+    wall = _grid_plane(0.0, 1.0, 0.0, 0.6, 0.0)
+    front = _grid_plane(0.5, 1.0, 0.0, 0.6, 0.14)  # the still panel, on the front track
+    start = np.concatenate([wall, front, _grid_plane(0.0, 0.5, 0.0, 0.6, 0.1)])
+    end = np.concatenate([wall, front, _grid_plane(0.3, 0.5, 0.0, 0.6, 0.1)])  # the rest is behind the front
+    ci = coarse_init(start, end, None, QUICK)
+    assert ci.num_parts == 1 and ci.joint_types == ("prismatic",), ci.evidence["decisions"]
+    assert "moved_out_of_sight" in ci.evidence and ci.evidence["moved_out_of_sight"] in ci.evidence["degraded"]
+    off = dataclasses.replace(QUICK, accept=dataclasses.replace(QUICK.accept, unseen_moved_frac=None))
+    assert coarse_init(start, end, None, off).num_parts == 0
+    assert coarse_init(start, start.copy(), None, QUICK).num_parts == 0
+
+
 # The slow tests run the issue's setting: default InitSettings on scenes synthesized at the synth
 # defaults (full resolution, ~4 s per scene). At 128 px / 24 views the evidence is thinner and
 # table_drawers, oven, box_flip and drawers_flush fail (measured 2026-12-13).

@@ -184,7 +184,34 @@ def coarse_init(points0, points1, num_parts: int | None = None, settings: InitSe
             log.info(msg)
             alt.evidence["canonical_switched"] = msg
             return alt
+    if out.num_parts == 0 and s.accept.unseen_moved_frac is not None:
+        return _moved_out_of_sight(out, canon, clouds, nrm, grid, occ, dyn, [views0, views1], b, num_parts, s)
     return out
+
+
+def _moved_out_of_sight(none: CoarseInit, canon: int, clouds: list[Cloud], nrm: list[np.ndarray],
+                        grid: voxels.VoxelGrid, occ: list[np.ndarray], dyn: list[np.ndarray], views: list,
+                        b: np.ndarray, num_parts: int | None, s: InitSettings) -> CoarseInit:
+    """The coarse init when no motion passes with either state canonical: the selection again without the
+    coverage test, but only for motions of voxels the other state sees through almost everywhere
+    (``accept.unseen_moved_frac``), with the larger dynamic set's state canonical first. A part that left
+    its place for where the other state cannot see (a sliding panel run behind its neighbour, whose strip
+    lands on the panel's own static overlap or out of sight) covers no other-state dynamic voxel, however
+    right its motion. Recorded as a degradation (the motion rests on the observed departure alone); returns
+    ``none`` (no part) when this finds nothing either."""
+    a = dataclasses.replace(s.accept, min_coverage_frac=0.0, min_moved_frac=s.accept.unseen_moved_frac)
+    waived = dataclasses.replace(s, accept=a)
+    for c in (canon, 1 - canon):
+        got = _solve(c, clouds, nrm, grid, occ, dyn, views, b, num_parts, waived)
+        if got.num_parts:
+            msg = (f"the coarse init found no motion that lands a part on surface the other state sees; "
+                   f"{got.num_parts} part(s) the other state sees through were accepted without that test "
+                   f"(state {c} canonical): moved out of sight, their motion rests on where they left")
+            log.warning(msg)
+            got.evidence["degraded"].append(msg)
+            got.evidence["moved_out_of_sight"] = msg
+            return got
+    return none
 
 
 def _solve(canon: int, clouds: list[Cloud], nrm: list[np.ndarray], grid: voxels.VoxelGrid, occ: list[np.ndarray],

@@ -142,6 +142,11 @@ class AcceptSettings:
     splits: < 0.01)."""
     min_part_voxels: int = 8
     """... and at least this many voxels."""
+    unseen_moved_frac: float | None = 0.9
+    """When no motion passes at all (with either state canonical), the coverage test is waived for
+    clusters at least this fraction of whose voxels the other state sees through: the part left its
+    place for somewhere that state cannot see (a sliding panel run behind its neighbour), so no
+    landing of it can newly cover anything. None: off (the build stops with 'no part moves')."""
     slide_tie: float = 0.1
     """When the best candidate is a slide, the shortest slide of the same cluster, at most half as long,
     that takes over mostly the same voxels with a gain within this fraction of the best's is chosen
