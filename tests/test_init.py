@@ -159,6 +159,31 @@ def test_coarse_init_panel_moved_out_of_sight():
     assert coarse_init(start, start.copy(), None, QUICK).num_parts == 0
 
 
+def test_coarse_init_touching_drawers_are_parallel_slides(tmp_path):
+    """A two-column stack of six drawers pulled out by different amounts: the pulled drawers touch and
+    make one dynamic component, which one motion (a quarter turn into the carcass) explains best on its
+    own; read as parallel slides (gear.init.parallel) it gives one prismatic part per pull, drawers
+    pulled within a voxel of each other staying one."""
+    from benchgen.families import make_random
+    from benchgen.synth import SynthSettings, synthesize  # slow: the renderer
+    from gear.recon.init_from_depth import fused_depth  # slow: imports torch
+
+    out = str(tmp_path / "stack")
+    synthesize(make_random(1, "drawer_stack"), out, SynthSettings(views=24, test_views=0, res=128))
+    scene, gt = load_scene(out, load_test=False), load_gt(out)
+    pts = [fused_depth(st.train, InitSettings().depth_voxel_frac) for st in scene.states]
+    ci = coarse_init(pts[0].points, pts[1].points, None, QUICK, views0=scene.states[0].train,
+                     views1=scene.states[1].train, normals0=pts[0].normals, normals1=pts[1].normals,
+                     colors0=pts[0].colors, colors1=pts[1].colors)
+    msg = f"found {ci.joint_types} {np.round(ci.amounts, 3)}; {ci.evidence['decisions']}"
+    assert any(d.get("parallel") and d["replaced"] for d in ci.evidence["decisions"]), msg
+    assert 5 <= ci.num_parts <= len(gt.joints) and set(ci.joint_types) == {"prismatic"}, msg
+    pulls = np.array([abs(j.end - j.start) for j in gt.joints])
+    for a, amount in zip(ci.axes, ci.amounts):
+        assert abs(abs(float(a @ np.array(gt.joints[0].axis))) - 1.0) < 1e-3, msg  # along the drawers
+        assert np.min(np.abs(pulls - abs(amount))) <= 2.0 * ci.voxel_size, msg  # some drawer's pull
+
+
 # The slow tests run the issue's setting: default InitSettings on scenes synthesized at the synth
 # defaults (full resolution, ~4 s per scene). At 128 px / 24 views the evidence is thinner and
 # table_drawers, oven, box_flip and drawers_flush fail (measured 2026-12-13).

@@ -11,7 +11,7 @@ not mistaken for a slide. The search weights are colour-gated per cluster (gear.
 part must cover some of the other state's dynamic voxels (see gear.init.selection).
 
 Module order (imports run one way): settings, voxels -> clusters, planes, registration, colour ->
-scoring -> hypotheses -> selection, panels -> coarse.
+scoring -> hypotheses -> selection, panels -> parallel -> coarse.
 """
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from gear.init import colour, panels, registration, scoring, voxels
+from gear.init import colour, panels, parallel, registration, scoring, voxels
 from gear.init import hypotheses as hyp
 from gear.init.clusters import components
 from gear.init.scoring import ClusterPoints
@@ -246,6 +246,8 @@ def _solve(canon: int, clouds: list[Cloud], nrm: list[np.ndarray], grid: voxels.
             hyps += hyp.hypotheses(ctx, ci, full, full, raw)
         clusters.append(DynamicCluster(r, full, ident))
     sel = select_with_splits(ctx, hyps, clusters, clouds[canon].points, inverse, num_parts, ev["degraded"])
+    min_vox = max(s.accept.min_part_voxels, int(s.accept.min_part_frac * sum(len(c.rows) for c in clusters)))
+    sel = parallel.prefer_parallel(ctx, sel, clusters, hyps, min_vox, num_parts)
     sel, extra = _panels(sel, clusters, ClusterPoints(cent, kn, kc), other, grid, s, ev, ctx.axes)
     ev["clusters"] = [dict(id=cl.id, voxels=len(c.rows), size_frac=round(float(cl.size_frac), 4),
                            identity_violating=round(float(np.mean(c.identity >= s.costs.violating)), 3))

@@ -219,6 +219,30 @@ class PanelSettings:
 
 
 @dataclass(frozen=True)
+class ParallelSettings:
+    """Parallel slides (gear.init.parallel; ``[init.parallel]``): an explained component re-read as several
+    bodies sliding along one of the object's axes by their own lengths (pulled drawers that touch)."""
+
+    enabled: bool = True
+    """Try the reading on every explained component."""
+    min_gain: float = 0.5
+    """A further slide length is added only when the columns it takes save this much cost per voxel (as
+    ``split.min_gain``: a length that merely shuffles neutral landings is no body)."""
+    margin: float = 0.02
+    """The reading replaces the selection's parts of the component when its total cost is lower by this
+    fraction of the selection's gain there (and it has more parts)."""
+    reach: float = 1.0
+    """Slide lengths are scanned from one voxel up to this fraction of the object's diagonal."""
+    max_lengths: int = 8
+    """At most this many distinct slide lengths per component."""
+    min_separation: int = 2
+    """Two lengths closer than this many voxels are one (a body whose landing is aliased onto two voxel
+    layers); bodies pulled by nearly the same amount stay one part here (the EM's split can part them)."""
+    refine_iters: int = 5
+    """Alternations of column assignment and per-group best length after each added length."""
+
+
+@dataclass(frozen=True)
 class InitSettings:
     """Coarse-init settings (preset table ``[init]``). Lengths are relative to the voxel or object."""
 
@@ -251,3 +275,5 @@ class InitSettings:
     """The (off by default) sweep check along each joint path."""
     panels: PanelSettings = field(default_factory=PanelSettings)
     """The panel reading of in-plane motions."""
+    parallel: ParallelSettings = field(default_factory=ParallelSettings)
+    """Explained components re-read as parallel slides."""
