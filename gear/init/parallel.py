@@ -218,7 +218,9 @@ def slide_direction(hyps: list[scoring.Hypothesis], ci: int, ctx: SearchContext)
 
 def read(ctx: SearchContext, cl: DynamicCluster, min_voxels: int, u: np.ndarray) -> Reading | None:
     """The parallel-slide reading of cluster ``cl`` along direction ``u`` [3] (canonical -> other), or None
-    when the cluster is too small or it gives fewer than two bodies."""
+    when the cluster is too small, it gives fewer than two bodies, or it needs ``parallel.max_lengths``
+    lengths (a turning door fits better the more strips it is cut into, each slid a little further: graded
+    lengths up to the cap are no set of bodies)."""
     s, g = ctx.settings, ctx.grid
     p = s.parallel
     pts = cl.voxels.points  # [n, 3]
@@ -240,8 +242,8 @@ def read(ctx: SearchContext, cl: DynamicCluster, min_voxels: int, u: np.ndarray)
     nv = np.bincount(col, minlength=nc)
     chosen, _ = choose_lengths(Cc, nv, p.min_gain, min_voxels, p.max_lengths, p.refine_iters,
                                p.min_separation)
-    if len(chosen) < 2:
-        return None
+    if len(chosen) < 2 or len(chosen) >= p.max_lengths:
+        return None  # one body, or lengths graded up to the cap: a turning panel cut into strips, not bodies
     grp = untie(Cc[chosen], cells)
     group = grp[col]  # [n] length group of each voxel
     body = bodies(g.index(pts), group, min_voxels)

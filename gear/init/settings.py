@@ -234,7 +234,8 @@ class ParallelSettings:
     reach: float = 1.0
     """Slide lengths are scanned from one voxel up to this fraction of the object's diagonal."""
     max_lengths: int = 8
-    """At most this many distinct slide lengths per component."""
+    """A reading that needs this many distinct slide lengths is refused (a turning panel cut into strips
+    slid by graded lengths fits better with every strip added, and reaches any cap)."""
     min_separation: int = 2
     """Two lengths closer than this many voxels are one (a body whose landing is aliased onto two voxel
     layers); bodies pulled by nearly the same amount stay one part here (the EM's split can part them)."""
