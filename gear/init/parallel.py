@@ -246,11 +246,12 @@ def read(ctx: SearchContext, cl: DynamicCluster, min_voxels: int, u: np.ndarray)
         return None  # one body, or lengths graded up to the cap: a turning panel cut into strips, not bodies
     grp = untie(Cc[chosen], cells)
     group = grp[col]  # [n] length group of each voxel
-    body = bodies(g.index(pts), group, min_voxels)
+    idx = g.index(pts)  # [n, 3] voxel indices
+    body = bodies(idx, group, min_voxels)
     nb = int(body.max()) + 1
     # each body keeps the length its voxels' columns chose most (small pieces joined a neighbour)
     major = np.array([np.bincount(group[body == b], minlength=len(chosen)).argmax() for b in range(nb)])
-    body, t_of = join_indifferent(g.index(pts), body, np.array(chosen)[major], eff, p.min_gain)  # t_of [B]
+    body, t_of = join_indifferent(idx, body, np.array(chosen)[major], eff, p.min_gain)  # t_of [B]
     nb = int(body.max()) + 1
     t_idx = t_of[body]  # [n] scanned-length index of each voxel
     cost = raw[t_idx, np.arange(len(pts))]
@@ -303,7 +304,11 @@ def prefer_parallel(ctx: SearchContext, sel: Selection, clusters: list[DynamicCl
         log.info("coarse init: cluster %d re-read as %d parallel slides along %s (cost %.1f -> %.1f)",
                  ci, len(r.lengths), np.round(r.axis, 3), before, r.total)
         # parts that live only in this cluster go; parts that also hold other clusters keep those
-        only_here = [k for k in np.unique(lab[lab > 0]) if parts[k - 1].clusters == (ci,)]
+        held = [int(k) for k in np.unique(lab[lab > 0])]
+        only_here = [k for k in held if parts[k - 1].clusters == (ci,)]
+        for k in held:
+            kept = tuple(c for c in parts[k - 1].clusters if c != ci)
+            parts[k - 1] = dataclasses.replace(parts[k - 1], clusters=kept)
         new_lab = np.zeros_like(lab)
         base = len(parts)
         for b, t in enumerate(r.lengths):
@@ -312,20 +317,13 @@ def prefer_parallel(ctx: SearchContext, sel: Selection, clusters: list[DynamicCl
             parts.append(Part(T, round(float((cl.identity - r.cost)[r.body == b].sum()), 2), (ci,), "parallel-slide"))
             new_lab[r.body == b] = base + b + 1
         labels[ci], costs[ci] = new_lab, r.cost.copy()
-        parts, labels = _drop(parts, labels, only_here, ci)
+        parts, labels = _drop(parts, labels, only_here)
     return dataclasses.replace(sel, parts=tuple(parts), labels=tuple(labels), costs=tuple(costs), decisions=decisions)
 
 
-def _drop(parts: list[Part], labels: list[np.ndarray], gone: list[int], ci: int) -> tuple[list[Part], list[np.ndarray]]:
-    """Remove the 1-based parts ``gone`` (held by cluster ``ci`` only), renumbering the rest in every cluster
-    and removing ``ci`` from the clusters of the parts that kept voxels elsewhere."""
+def _drop(parts: list[Part], labels: list[np.ndarray], gone: list[int]) -> tuple[list[Part], list[np.ndarray]]:
+    """Remove the 1-based parts ``gone``, renumbering the rest in every cluster's labels."""
     keep = [k for k in range(1, len(parts) + 1) if k not in gone]
     new_id = np.zeros(len(parts) + 1, dtype=np.int64)
     new_id[keep] = np.arange(1, len(keep) + 1)
-    out = []
-    for k in keep:
-        p = parts[k - 1]
-        if p.source != "parallel-slide" and ci in p.clusters:
-            p = dataclasses.replace(p, clusters=tuple(c for c in p.clusters if c != ci))
-        out.append(p)
-    return out, [new_id[lab] for lab in labels]
+    return [parts[k - 1] for k in keep], [new_id[lab] for lab in labels]
