@@ -6,7 +6,11 @@ skipped (an exact shortcut). Part 0 stays the identity; a part classified prisma
 rotation and only its translation is optimized.
 
 CPU shortcut (``icp_warm_start``): before the render-loss iterations, each part's motion is refined by
-point-to-plane ICP of its surfels against the other state's back-projected depth.
+point-to-plane ICP of its surfels against the other state's back-projected depth. ICP sees only matched
+points: a surface the other state hides (a drawer's inside, seen pulled out, hidden closed) is free to
+land on any observed surface, e.g. a top drawer's bottom lifted onto the carcass top. Such a motion puts
+the part's seen surface into space the other state's cameras see through, which the start did not: the
+refinement is then refused (``icp.free_space_guard``).
 """
 from __future__ import annotations
 
@@ -18,6 +22,7 @@ from gear.em.data import ViewSet
 from gear.em.dualquat import dq_from_matrix, dq_identity, dq_normalize, dq_to_matrix, quat_angle, quat_to_matrix
 from gear.em.icp import DepthCloud, icp_refine
 from gear.em.settings import EMSettings
+from gear.freespace import DepthViews, seen_through
 
 
 def surfel_normals(quats: torch.Tensor) -> torch.Tensor:
@@ -37,11 +42,24 @@ def project_motions(dqs: torch.Tensor, joint_types: tuple) -> torch.Tensor:
     return out
 
 
+def _seen_through_count(points: np.ndarray, T: np.ndarray, views: DepthViews, margin: float, min_views: int) -> int:
+    """How many points [P, 3], moved by T [4, 4], lie where at least ``min_views`` views see through."""
+    return int((seen_through(points @ T[:3, :3].T + T[:3, 3], views, margin) >= min_views).sum())
+
+
 def icp_warm_start(means: np.ndarray, normals: np.ndarray, labels: np.ndarray, dqs: torch.Tensor,
-                   joint_types: tuple, cloud: DepthCloud, scale: float, s: EMSettings) -> tuple[torch.Tensor, list]:
-    """Refine every movable part's motion by trimmed point-to-plane ICP; returns (dqs, per-part info)."""
+                   joint_types: tuple, cloud: DepthCloud, scale: float, s: EMSettings,
+                   free_space: DepthViews | None = None) -> tuple[torch.Tensor, list]:
+    """Refine every movable part's motion by trimmed point-to-plane ICP; returns (dqs, per-part info).
+
+    With ``free_space`` (the other state's train depth) and ``icp.free_space_guard`` > 0, a part keeps its
+    start motion when the refined one puts more than that share of its points [``means`` of the part]
+    into space seen through by ``free_space.views`` views (margin ``free_space.margin`` x ``scale``) than
+    the start motion does; the info row says so (``refused``)."""
     out = dqs.detach().clone()
     info = []
+    guard = s.icp.free_space_guard if free_space is not None else 0.0
+    margin, min_views = s.free_space.margin * scale, s.free_space.views
     for k in range(1, dqs.shape[0]):
         sel = labels == k
         if sel.sum() < 10:
@@ -52,8 +70,17 @@ def icp_warm_start(means: np.ndarray, normals: np.ndarray, labels: np.ndarray, d
         r = icp_refine(means[sel], normals[sel], cloud, T0, scale, radii=s.icp.radii, iters_per_radius=s.icp.iters,
                        translation_only=prismatic,
                        degenerate=s.icp.degenerate_prismatic if prismatic else s.icp.degenerate)
+        row = {"part": k, "rmse_rel": r.rmse / scale, "inliers": r.inlier_fraction}
+        if guard > 0:
+            before = _seen_through_count(means[sel], T0, free_space, margin, min_views)
+            after = _seen_through_count(means[sel], r.transform, free_space, margin, min_views)
+            row.update(seen_through_start=before, seen_through_icp=after, points=int(sel.sum()))
+            if after - before > guard * sel.sum():
+                row["refused"] = "free space"
+                info.append(row)
+                continue
         out[k] = dq_from_matrix(torch.from_numpy(r.transform)).to(out.dtype)
-        info.append({"part": k, "rmse_rel": r.rmse / scale, "inliers": r.inlier_fraction})
+        info.append(row)
     return out, info
 
 

@@ -242,8 +242,13 @@ def _m_phase(loop: _Loop, state: EMState, train, length: int, rec: dict, init_ty
     if s.icp.warm_start and inp.cloud_other is not None:
         icp_types = state.types if state.angles or init_types is None else init_types
         dqs, icp_info = icp_warm_start(loop.src[0], loop.src[1], labels.numpy()[loop.src[2]], state.dqs.double(),
-                                       icp_types, inp.cloud_other, inp.scale, s)
+                                       icp_types, inp.cloud_other, inp.scale, s, inp.free_space)
         state = replace(state, dqs=dqs.float())
+        for row in icp_info:
+            if "refused" in row:
+                log.info("EM: part %d keeps its motion: ICP's puts %d of its %d points where the other state "
+                         "sees through (the start: %d)", row["part"], row["seen_through_icp"], row["points"],
+                         row["seen_through_start"])
         rec["icp"] = icp_info
         checks.add(state, start, "icp")
     dqs, hist = run_mstep(loop.app.surfels, labels, state.dqs, state.types, train, length, inp.scale, s, loop.gen,

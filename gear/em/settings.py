@@ -84,6 +84,11 @@ class ICPSettings:
     sliding in its own plane, so those directions stay at the coarse init's motion."""
     iters: int = 15
     """ICP iterations per radius."""
+    free_space_guard: float = 0.05
+    """The warm start keeps a part's start motion when ICP's puts more than this share of the part's points
+    into space the other state's cameras see through (``free_space.views`` / ``free_space.margin``) than
+    the start did: ICP matches only what lands on observed surface, so a surface the other state hides
+    (a drawer's inside) can pull the part onto the wrong one (0 = never refuse)."""
     cloud_voxel: float = 0.002
     """Voxel of the fused depth cloud, relative to the bounding diagonal."""
 
