@@ -82,3 +82,45 @@ def test_depth_evidence_merges_a_spun_piece_but_never_a_far_one():
     dqs = dq_from_matrix(torch.from_numpy(T)).float()
     out, merges = merge_duplicates(means, EMState(_logits(labels, 4), dqs, (None,) * 4, []), 5.0, 0.01, 0.2, explains)
     assert [(m["kept"], m["removed"], m["by"]) for m in merges] == [(1, 2, "depth")] and out.dqs.shape == (3, 8)
+
+
+def _plane_points(y: float, n: int, step: float, z0: float = 0.0):
+    """Points [n*n, 3] on the plane y = const (x, z from 0 / z0), normals facing -y."""
+    g = (np.arange(n) + 0.5) * step
+    X, Z = np.meshgrid(g, z0 + g, indexing="ij")
+    p = np.stack([X.ravel(), np.full(X.size, y), Z.ravel()], 1)
+    return p, np.tile([0.0, -1.0, 0.0], (len(p), 1))
+
+
+def test_depth_says_nothing_when_the_small_part_own_motion_barely_fits():
+    """Two neighbouring drawers slide along y; the small one's motion is 1 cm short, so its front lands on
+    nothing but a few stray points, which the big one's (7 cm farther) motion lands as well. That is no
+    evidence that the big motion explains the small part: no depth merge. Its own motion a fit: merged."""
+    from scipy.spatial import cKDTree
+
+    from gear.em.icp import DepthCloud
+    from gear.em.merge import depth_explains
+    from gear.em.settings import EMSettings
+
+    step, scale = 0.002, 1.0  # match radius: 3 x the spacing = 6 mm
+    front, front_n = _plane_points(-0.30, 40, step)  # the small part's front, canonical (pulled)
+    stray, stray_n = _plane_points(-0.30, 4, step, z0=0.25)  # a strip that lands on a surface under both motions
+    src_p, src_n = np.concatenate([front, stray]), np.concatenate([front_n, stray_n])
+    surf = np.arange(len(src_p))
+    labels = np.full(len(src_p), 2)
+
+    def slide(d):
+        T = np.eye(4)
+        T[1, 3] = d
+        return T
+
+    closed, closed_n = _plane_points(0.0, 40, step)  # the front closed (slid 0.30)
+    strip = np.concatenate([stray + [0, d, 0] for d in (0.29, 0.36)])  # the strip's landing spots
+    pts = np.concatenate([closed, strip])
+    nrm = np.concatenate([closed_n, np.tile([0.0, -1.0, 0.0], (len(strip), 1))])
+    s = EMSettings()
+    explains = depth_explains(DepthCloud(pts, nrm, cKDTree(pts), step), (src_p, src_n, surf), scale, s)
+    short = np.stack([np.eye(4), slide(0.36), slide(0.29)])  # [static, big, small]
+    assert not explains(1, 2, short, labels)
+    right = np.stack([np.eye(4), slide(0.30), slide(0.30)])  # the small part's own motion fits: depth can tell
+    assert explains(1, 2, right, labels)

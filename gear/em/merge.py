@@ -77,7 +77,8 @@ def depth_explains(cloud: DepthCloud | None, src: tuple, scale: float, s: EMSett
     """callable(big, small, transforms [K+1, 4, 4], surfel labels [N]) -> bool: the bigger part's motion
     puts the smaller part's observed depth (``src`` = ICP source points [M, 3], normals [M, 3], surfel
     index [M]) on the other state's depth ``cloud`` as well as its own motion does
-    (``gear.em.snap.compare_fits`` within ``merge.rmse_tol`` / ``merge.min_common``); None without depth."""
+    (``gear.em.snap.compare_fits`` within ``merge.rmse_tol`` / ``merge.min_common``), when its own motion
+    matches at least ``merge.min_inliers`` of those points; None without depth."""
     if cloud is None:
         return None
     src_p, src_n, surf = src
@@ -88,6 +89,8 @@ def depth_explains(cloud: DepthCloud | None, src: tuple, scale: float, s: EMSett
         if sel.sum() < 10:
             return False
         fit = compare_fits(src_p[sel], src_n[sel], cloud, T[small], T[big], radius)
+        if fit["inliers_free"] < s.merge.min_inliers:  # its own motion fits too little for the depth to tell
+            return False
         return fits_as_well(fit, s.merge.rmse_tol, s.merge.min_common)
 
     return explains

@@ -155,6 +155,10 @@ class MergeSettings:
     min_common: float = 0.5
     """... over common matched points that are at least this share of its own motion's matches (a
     symmetric piece spun by ICP to another motion that fits as well)."""
+    min_inliers: float = 0.1
+    """The depth test speaks only when the smaller part's own motion puts at least this share of its
+    observed depth on the other state's depth: a motion a little off the truth (a drawer pulled 1 cm short)
+    matches only a few stray points, and any other motion matches those as well."""
 
 
 @dataclass(frozen=True)
