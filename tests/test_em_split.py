@@ -170,3 +170,33 @@ def test_neighbour_graph_is_symmetric():
 def test_a_hinged_part_that_did_not_turn_has_no_joint_line_to_split_along():
     src, src_n, _, cloud = _two_bodies(DOORS, [np.eye(4), np.eye(4)])
     assert propose_split(src, src_n, cloud, np.eye(4), True, SCALE, SplitSettings()) is None
+
+
+def test_two_drawers_split_when_their_boxes_land_near_other_surfaces():
+    """Closed, a drawer's box sits inside the carcass: part of its top lands 1.2 cm above a surface the
+    other state sees (facing the same way), a match within the fit's radius but off. Those points make the
+    pieces' mean residual large; the separation is judged against the typical (median) one, which the
+    drawers' fronts set."""
+    rng = np.random.default_rng(0)
+    src, src_n, body = [], [], []
+    dst, dst_n = [], []
+    for i, ((lo, hi), d) in enumerate(zip(DRAWERS, (0.15, 0.16))):
+        p, n = _box(lo, hi, rng=rng)
+        src.append(p)
+        src_n.append(n)
+        body.append(np.full(len(p), i))
+        q, m = _box(lo, hi, rng=rng)
+        front = m[:, 0] > 0.5  # the closed state sees only the fronts ...
+        dst.append(q[front] + [d, 0.0, 0.0])
+        dst_n.append(m[front])
+        U, V = np.meshgrid(np.arange(d + H / 2, d + 0.15, H), np.arange(H / 2, 0.5, H), indexing="ij")
+        shelf = np.stack([U.ravel(), V.ravel(), np.full(U.size, hi[2] - 0.012)], 1)  # ... and a shelf under each
+        dst.append(shelf)
+        dst_n.append(np.tile([0.0, 0.0, 1.0], (len(shelf), 1)))
+    src, src_n, body = np.concatenate(src), np.concatenate(src_n), np.concatenate(body)
+    cloud = _cloud(np.concatenate(dst), np.concatenate(dst_n))
+    p = propose_split(src, src_n, cloud, _slide(0.155), False, SCALE, SplitSettings())
+    assert p is not None and p.ok, p and p.record
+    assert p.record["split_cost_rel"] * SplitSettings().separation > p.record["separation_rel"]  # the mean would veto
+    assert _agreement(p.piece, body) > 0.95
+    assert sorted([p.T_stay[0, 3], p.T_new[0, 3]]) == pytest.approx([0.15, 0.16], abs=1e-3)

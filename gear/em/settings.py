@@ -227,8 +227,9 @@ class SplitSettings:
     improve: float = 0.3
     """The pieces' motions must lower the part's mean absolute residual by at least this fraction."""
     separation: float = 3.0
-    """... and move the part's points apart by at least this many times the pieces' mean residual (RMS
-    distance between the two motions' images of the part's points)."""
+    """... and move the part's points apart by at least this many times the pieces' typical residual (RMS
+    distance between the two motions' images of the part's points, against the median absolute residual
+    of the points the pieces' motions match)."""
     max_new: int = 6
     """At most this many parts are added by splits."""
 

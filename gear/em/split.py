@@ -19,7 +19,9 @@ their gap. The split is kept when
 
 - the pieces' fit is markedly better than the part's own refit amount (``split.improve``, on the mean
   truncated residual of the points matched under either reading),
-- the pieces moved apart by more than that fit's residual (``split.separation``),
+- the pieces moved apart by more than that fit's typical residual (``split.separation``: the median over
+  the points it matches; a drawer's box, hidden closed, matches other surfaces near it only roughly, and
+  those few points would set the mean),
 - each piece holds a real share of the part (``split.min_share``), and
 - the held-out views do not render worse with the split.
 
@@ -264,12 +266,14 @@ def propose_split(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, T: np.n
     among = np.isfinite(r) | np.isfinite(r_two)  # matched under one reading or the other
     cost_all, cost_two = _cost(r, among, radius), _cost(r_two, among, radius)
     apart = motion_gap(src, Ts[0], Ts[1])
+    matched = np.isfinite(r_two)
+    fit_two = float(np.median(np.abs(r_two[matched]))) if matched.any() else float("inf")  # matched points only
     why = [w for w, bad in (("share", min(int(piece.sum()), int((~piece).sum())) < need),
                             ("improve", cost_two > (1.0 - s.improve) * cost_all),
-                            ("separation", apart < s.separation * cost_two)) if bad]
+                            ("separation", apart < s.separation * fit_two)) if bad]
     rec = dict(points=n, seeded_by=how, new_share=round(float(piece.mean()), 3), noise_rel=round(noise / scale, 6),
                cost_rel=round(cost_all / scale, 6), split_cost_rel=round(cost_two / scale, 6),
-               separation_rel=round(apart / scale, 6), rejected_for=why)
+               split_fit_rel=round(fit_two / scale, 6), separation_rel=round(apart / scale, 6), rejected_for=why)
     return Proposal(piece, Ts[0], Ts[1], rec)
 
 
