@@ -9,11 +9,12 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-from _surfel_helpers import box_between, depth_views_of, ring_cameras
+from _surfel_helpers import ring_cameras
 from gear.em.dualquat import dq_from_matrix, dq_to_matrix
 from gear.em.icp import DepthCloud
 from gear.em.mstep import icp_warm_start
 from gear.em.settings import EMSettings, ICPSettings
+from gear.freespace import DepthViews
 
 H = 0.01  # sample spacing (m)
 PULL = 0.3  # the drawer's true slide (m) from the canonical (pulled) state to the other (closed) one
@@ -30,6 +31,26 @@ def _grid(axis: int, value: float, lo, hi, normal_sign: float):
     return p, n
 
 
+def _box_depth(boxes, cams) -> np.ndarray:
+    """Z-depth [V, H, W] (0 = background) of the union of axis-aligned boxes (lo [3], hi [3]) from each
+    camera (slab ray-box intersection; plain numpy)."""
+    out = []
+    for cam in cams:
+        u, v = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
+        d = np.stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones_like(u)], -1) @ cam.c2w[:3, :3].T
+        o = cam.c2w[:3, 3]
+        t = np.full(u.shape, np.inf)
+        for lo, hi in boxes:  # along a z = 1 ray the hit parameter is the z-depth
+            with np.errstate(divide="ignore", invalid="ignore"):
+                a, b = (np.asarray(lo) - o) / d, (np.asarray(hi) - o) / d  # [H, W, 3]
+            near = np.nanmax(np.minimum(a, b), -1)
+            far = np.nanmin(np.maximum(a, b), -1)
+            hit = (near <= far) & (near > 0)
+            t = np.where(hit & (near < t), near, t)
+        out.append(np.where(np.isfinite(t), t, 0.0).astype(np.float32))
+    return np.stack(out)
+
+
 def _top_drawer():
     """A top drawer pulled out by PULL along -y (canonical) and closed (other): its front (facing -y) and
     the inside of its bottom (facing up, 6 cm under the carcass top). Closed, the bottom is hidden inside
@@ -39,14 +60,15 @@ def _top_drawer():
     bottom = _grid(2, 0.35, (-0.24, -0.55), (0.24, -0.30), 1.0)
     src = np.concatenate([front[0], bottom[0]])
     src_n = np.concatenate([front[1], bottom[1]])
-    carcass = box_between([-0.3, -0.25, 0.0], [0.3, 0.25, 0.41])
-    closed_front = box_between([-0.25, -0.27, 0.22], [0.25, -0.25, 0.38])
+    carcass = ([-0.3, -0.25, 0.0], [0.3, 0.25, 0.41])
+    closed_front = ([-0.25, -0.27, 0.22], [0.25, -0.25, 0.38])
     top = _grid(2, 0.41, (-0.3, -0.25), (0.3, 0.25), 1.0)
     face = _grid(1, -0.27, (-0.25, 0.22), (0.25, 0.38), -1.0)
     pts, nrm = np.concatenate([top[0], face[0]]), np.concatenate([top[1], face[1]])
     cloud = DepthCloud(pts, nrm, cKDTree(pts), H)
     cams = [c for el in (35, -5) for c in ring_cameras([0.0, 0.0, 0.25], 2.0, 12, 96, elev_deg=el)]
-    views = depth_views_of([carcass, closed_front], cams)
+    depth = _box_depth([carcass, closed_front], cams)
+    views = DepthViews.from_views(cams, depth, (depth > 0).astype(np.float32))
     scale = float(np.linalg.norm([0.6, 0.5 + PULL, 0.41]))
     return src, src_n, cloud, views, scale
 
