@@ -106,6 +106,36 @@ def bench_suite_cmd(
                f"check agrees {s['check_agreement']}%; wrote {os.path.join(out, 'suite.md')}")
 
 
+@bench_app.command("init")
+def bench_init_cmd(
+    out: str = typer.Option(..., "-o", "--out", help="Output folder (captures/, init.md, init.json)."),
+    split: str = typer.Option(_S.split, "--split", help="dev (tune on it) | test (report only)."),
+    n: int = typer.Option(_S.n, "--n", help="Objects, spread evenly over the families."),
+    families: Optional[List[str]] = typer.Option(None, "--families", help="Families to draw from (repeatable; default all)."),
+    objects: Optional[List[str]] = typer.Option(None, "--objects", help="Score existing capture folders instead (repeatable)."),
+    noise: str = typer.Option(_S.noise, "--noise", help="Capture noise: none | realistic."),
+    preset: str = typer.Option(_S.preset, "--preset", help="Preset whose [init] tables apply."),
+    set_: Optional[List[str]] = typer.Option(None, "--set", help="init.FIELD=V override (repeatable)."),
+    synth_arg: Optional[List[str]] = typer.Option(None, "--synth-arg", help="Extra gear-twin synth flag, e.g. --synth-arg=--res=128."),
+    verbose: bool = VERBOSE,
+    quiet: bool = QUIET,
+):
+    """The coarse init alone on a split (seconds per object, not a build's minutes), scored: one table."""
+    setup_logging(verbose, quiet)
+    from gear_twin.bench.init import bench_init  # slow: the init and the metrics
+
+    o = SuiteOptions(split=split, n=n, families=tuple(families) if families else None, objects=tuple(objects or ()),
+                     noise=noise, preset=preset, sets=tuple(set_ or ()), synth_args=tuple(synth_arg or ()))
+    try:
+        run = bench_init(o, out, say=typer.echo)
+    except (ValueError, FileNotFoundError) as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(2) from e
+    s = run["summary"]
+    typer.echo(f"init right on {s['right']}% of {s['objects']} (single {s['right_single']}%, 2+ {s['right_multi']}%); "
+               f"median {s['median_seconds']} s; wrote {os.path.join(out, 'init.md')}")
+
+
 @bench_app.command("env")
 def bench_env_cmd(
     assets: List[str] = typer.Argument(..., help="Asset folder(s), or folders of them."),
