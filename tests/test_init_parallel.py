@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from gear.init import parallel
 
@@ -84,3 +85,29 @@ def test_columns_are_cells_normal_to_the_axis():
     col, cells = parallel.columns(pts, np.array([0.0, 1.0, 0.0]), 0.1)
     assert col[0] == col[1] and len({col[0], col[2], col[3]}) == 3
     assert cells.shape == (3, 2)
+
+
+@pytest.mark.parametrize("turn", [True, False])
+def test_a_door_in_one_component_with_a_pulled_drawer_turns(tmp_path, turn):
+    """A random 3-unit counter (dev seed 5: a drawer pulled 0.19 beside a door opened 63°, one dynamic
+    component, and another door): the parallel-slide reading cuts the component into a slide and a second
+    'slide' that is the door; searched again on its own, that body turns. Without it the door is a slide."""
+    from benchgen.families import make_random
+    from benchgen.synth import SynthSettings, synthesize
+    from gear_twin.bench.init import run_init, score_init
+
+    out = str(tmp_path / "counter-5")
+    synthesize(make_random(5, family="counter"), out, SynthSettings(seed=5))
+    from gear_twin.build import pipeline_settings
+    from gear_twin.config import parse_set
+
+    s = pipeline_settings("fast", parse_set([f"init.parallel.turn_bodies={str(turn).lower()}"])).init
+    init, _ = run_init(out, s)
+    sc = score_init(init, out)
+    types = sorted(init.joint_types)
+    if turn:
+        assert types == ["prismatic", "revolute", "revolute"], init.evidence["decisions"]
+        assert all(j["status"] == "matched" and j["axis_ang"] <= 2.0 for j in sc["joints"]), sc["joints"]
+        assert any(d.get("sources") == ["parallel-slide", "parallel-turn"] for d in init.evidence["decisions"])
+    else:
+        assert types == ["prismatic", "prismatic", "revolute"], init.evidence["decisions"]

@@ -247,7 +247,9 @@ def _solve(canon: int, clouds: list[Cloud], nrm: list[np.ndarray], grid: voxels.
         clusters.append(DynamicCluster(r, full, ident))
     sel = select_with_splits(ctx, hyps, clusters, clouds[canon].points, inverse, num_parts, ev["degraded"])
     min_vox = max(s.accept.min_part_voxels, int(s.accept.min_part_frac * sum(len(c.rows) for c in clusters)))
-    sel = parallel.prefer_parallel(ctx, sel, clusters, hyps, min_vox, num_parts)
+    pts_c = clouds[canon].points
+    sel = parallel.prefer_parallel(ctx, sel, clusters, hyps, min_vox, num_parts,
+                                   raw_of=lambda c, m: pts_c[np.isin(inverse, c.rows[m])])
     sel, extra = _panels(sel, clusters, ClusterPoints(cent, kn, kc), other, grid, s, ev, ctx.axes)
     ev["clusters"] = [dict(id=cl.id, voxels=len(c.rows), size_frac=round(float(cl.size_frac), 4),
                            identity_violating=round(float(np.mean(c.identity >= s.costs.violating)), 3))

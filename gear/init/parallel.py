@@ -28,7 +28,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from gear.init import scoring
+from gear.init import hypotheses as hyp, scoring
 from gear.init.hypotheses import SearchContext, nearest_axis, on_axes
 from gear.init.selection import DynamicCluster, Part, Selection
 from gear.maths import classify_motion
@@ -43,7 +43,7 @@ class Reading:
     axis: np.ndarray = field(repr=False)
     """[3] unit slide direction (canonical -> other)."""
     lengths: tuple[float, ...]
-    """Slide length of each body (scene units), one per body."""
+    """Slide length of each body (scene units; a turned body's translation length), one per body."""
     body: np.ndarray = field(repr=False)
     """[n] int64 body of each voxel of the component (0-based)."""
     cost: np.ndarray = field(repr=False)
@@ -261,6 +261,71 @@ def read(ctx: SearchContext, cl: DynamicCluster, min_voxels: int, u: np.ndarray)
     return Reading(u, tuple(float(ts[k]) for k in t_of), body, cost, total)
 
 
+def turn_bodies(ctx: SearchContext, ci: int, cl: DynamicCluster, r: Reading, raw_of,
+                kept: list[np.ndarray]) -> tuple[list, list, Reading]:
+    """Each body of reading ``r`` searched again on its own (gear.init.hypotheses, rotations included): a
+    door beside a pulled drawer is one component with it, and the slide scan can only give the door a slide.
+    A body keeps its slide unless one of the motions ``kept`` (the selection's for this cluster) or of the
+    earlier turned bodies saves ``parallel.min_gain`` per voxel over it (the selection's compromise for a
+    stack of drawers fits a body a little better than its slide when the slide is a voxel off), and takes
+    its own turn only when that saves as much over all of them (as a split must: a strip of one door fits
+    its own turn a little better than the door's). Bodies that take the same motion are one body.
+    ``raw_of(mask)``: the input points of the cluster's voxels in ``mask`` [n]. Returns (motion [4, 4] per
+    body, source per body, the reading with the new bodies, voxel costs and total)."""
+    s = ctx.settings
+    bonus, cost, body = s.costs.coverage_bonus, r.cost.copy(), r.body.copy()
+    eff = np.zeros(len(cost))  # [n] effective voxel cost under each voxel's motion
+
+    def evaluate(T, m):  # (effective costs, raw costs) of the voxels ``m`` moved by ``T``
+        c, cov = scoring.evaluate(T, cl.voxels.take(m), ctx.other, ctx.grid, s.support, s.costs)
+        return effective(c, cov, bonus), c
+
+    pool = [(T, "parallel-kept") for T in kept]  # motions a body may share: [4, 4] and its source
+    owner = [None] * len(pool)  # the body that holds each pool motion (None: none yet)
+    chosen = []  # per body: (motion [4, 4], source), or None when it joined an earlier body
+    for b, t in enumerate(r.lengths):
+        m = body == b
+        T = _slide(r.axis, t)
+        e_s, c_s = evaluate(T, m)
+        shared = [evaluate(Tp, m) for Tp, _ in pool]
+        k = int(np.argmin([e.sum() for e, _ in shared])) if shared else -1
+        best = min([e_s.sum()] + [e.sum() for e, _ in shared])
+        turns = [(effective(h.cost, h.covers, bonus), h) for h in hyp.hypotheses(
+            ctx, ci, cl.voxels.take(m), cl.voxels.take(m), raw_of(m)[: s.icp.points])
+            if classify_motion(h.T, np.radians(s.prismatic_below_deg)) == "revolute"]
+        turn = min(turns, key=lambda x: float(x[0].sum()), default=None)
+        if turn is not None and turn[0].sum() < best - s.parallel.min_gain * m.sum():
+            log.info("coarse init: parallel body %d of cluster %d turns (cost %.1f -> %.1f)", b, ci, best, turn[0].sum())
+            eff[m], cost[m] = turn[0], turn[1].cost
+            chosen.append((turn[1].T, "parallel-turn"))
+            pool.append(chosen[-1])
+            owner.append(b)
+        elif k >= 0 and shared[k][0].sum() < e_s.sum() - s.parallel.min_gain * m.sum():
+            eff[m], cost[m] = shared[k]
+            if owner[k] is None:
+                owner[k] = b
+                chosen.append(pool[k])
+            else:  # the motion an earlier body holds: one body
+                body[m] = owner[k]
+                chosen.append(None)
+        else:
+            eff[m], cost[m] = e_s, c_s
+            chosen.append((T, "parallel-slide"))
+    keep = [b for b, c in enumerate(chosen) if c is not None]
+    new_id = np.full(len(chosen), -1, dtype=np.int64)
+    new_id[keep] = np.arange(len(keep))
+    lengths = tuple(float(np.linalg.norm(chosen[b][0][:3, 3])) for b in keep)
+    return [chosen[b][0] for b in keep], [chosen[b][1] for b in keep], dataclasses.replace(
+        r, lengths=lengths, body=new_id[body], cost=cost, total=float(eff.sum()))
+
+
+def _slide(u: np.ndarray, t: float) -> np.ndarray:
+    """[4, 4] translation by ``t`` along ``u`` [3]."""
+    T = np.eye(4)
+    T[:3, 3] = t * u
+    return T
+
+
 def current_total(cl: DynamicCluster, lab: np.ndarray, parts: tuple[Part, ...], ctx: SearchContext) -> float:
     """The selection's total cost of cluster ``cl`` (labels ``lab`` [n], 0 = static), as ``Reading.total``."""
     s = ctx.settings
@@ -273,7 +338,7 @@ def current_total(cl: DynamicCluster, lab: np.ndarray, parts: tuple[Part, ...], 
 
 
 def prefer_parallel(ctx: SearchContext, sel: Selection, clusters: list[DynamicCluster], hyps: list[scoring.Hypothesis],
-                    min_voxels: int, max_parts: int | None = None) -> Selection:
+                    min_voxels: int, max_parts: int | None = None, raw_of=None) -> Selection:
     """``sel`` with each explained cluster whose parallel-slide reading has more parts and costs less (by
     ``parallel.margin`` of the selection's gain there) re-read that way, never to more than ``max_parts``
     parts in all (a given K); ``min_voxels`` the smallest body. The decision log gets one record per
@@ -291,13 +356,18 @@ def prefer_parallel(ctx: SearchContext, sel: Selection, clusters: list[DynamicCl
         r = None if u is None else read(ctx, cl, min_voxels, u)
         if r is None:
             continue
+        if raw_of is not None and p.turn_bodies:
+            held_T = [parts[k - 1].T for k in np.unique(lab[lab > 0])]
+            motions, sources, r = turn_bodies(ctx, ci, cl, r, lambda m, c=cl: raw_of(c, m), held_T)
+        else:
+            motions, sources = [_slide(r.axis, t) for t in r.lengths], ["parallel-slide"] * len(r.lengths)
         before = current_total(cl, lab, tuple(parts), ctx)
         gain = float(cl.identity.sum()) - before
         n_before = len(np.unique(lab[lab > 0]))
         fits = max_parts is None or len(parts) - n_before + len(r.lengths) <= max_parts
         ok = fits and len(r.lengths) > n_before and r.total < before - p.margin * max(gain, 0.0)
         decisions.append(dict(parallel=True, cluster=ci, axis=np.round(r.axis, 4).tolist(),
-                              lengths=[round(t, 4) for t in r.lengths], parts_before=n_before,
+                              lengths=[round(t, 4) for t in r.lengths], sources=sources, parts_before=n_before,
                               total_before=round(before, 1), total_after=round(r.total, 1), replaced=bool(ok)))
         if not ok:
             continue
@@ -311,10 +381,8 @@ def prefer_parallel(ctx: SearchContext, sel: Selection, clusters: list[DynamicCl
             parts[k - 1] = dataclasses.replace(parts[k - 1], clusters=kept)
         new_lab = np.zeros_like(lab)
         base = len(parts)
-        for b, t in enumerate(r.lengths):
-            T = np.eye(4)
-            T[:3, 3] = t * r.axis
-            parts.append(Part(T, round(float((cl.identity - r.cost)[r.body == b].sum()), 2), (ci,), "parallel-slide"))
+        for b, (T, src) in enumerate(zip(motions, sources)):
+            parts.append(Part(T, round(float((cl.identity - r.cost)[r.body == b].sum()), 2), (ci,), src))
             new_lab[r.body == b] = base + b + 1
         labels[ci], costs[ci] = new_lab, r.cost.copy()
         parts, labels = _drop(parts, labels, only_here)

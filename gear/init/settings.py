@@ -236,6 +236,10 @@ class ParallelSettings:
     max_lengths: int = 8
     """A reading that needs this many distinct slide lengths is refused (a turning panel cut into strips
     slid by graded lengths fits better with every strip added, and reaches any cap)."""
+    turn_bodies: bool = True
+    """Search each body of a reading again with rotations, and turn it when its own turn saves ``min_gain``
+    per voxel over its slide and the component's other motions (a door in one component with a pulled
+    drawer; gear.init.parallel.turn_bodies)."""
     min_separation: int = 2
     """Two lengths closer than this many voxels are one (a body whose landing is aliased onto two voxel
     layers); bodies pulled by nearly the same amount stay one part here (the EM's split can part them)."""
