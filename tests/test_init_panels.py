@@ -104,3 +104,29 @@ def test_slides_run_along_the_object_axes():
     assert abs(out[0, 3] - 0.305) <= 0.125 * v + 1e-12
     T[:3, 3] = -tilt  # the sense is kept
     assert slide_on_axis(T, axes, lambda Tc: float(np.linalg.norm(Tc[:3, 3] + true)), v)[0, 3] < 0
+
+
+def test_a_hinge_is_at_the_part_s_edge():
+    """gear.init.hypotheses.hinge_on_part: a door's turn about its own edge passes, and so does a small
+    turn whose voxels near the hinge stayed static (the band grows as the angle shrinks); the same door
+    turned onto its identical neighbour's closed place, about a line out in front of both, does not."""
+    from types import SimpleNamespace
+
+    from gear.init.hypotheses import hinge_on_part
+    from gear.maths import rotation_about_line
+
+    rng = np.random.default_rng(0)
+    s = InitSettings()
+    v = 0.01
+    ctx = SimpleNamespace(settings=s, grid=SimpleNamespace(size=v))
+    z = np.array([0.0, 0.0, 1.0])
+
+    def door(x0):  # points of a 0.5 x 1 door in the plane y = 0 from x = x0 to 0.5, hinge line x = 0, y = 0
+        return np.c_[x0 + (0.5 - x0) * rng.random(2000), np.zeros(2000), rng.random(2000)]
+
+    assert hinge_on_part(ctx, rotation_about_line(z, np.zeros(3), np.radians(60)), door(0.03))
+    assert hinge_on_part(ctx, rotation_about_line(z, np.zeros(3), np.radians(12)), door(0.1))
+    assert not hinge_on_part(ctx, rotation_about_line(z, np.array([0.75, -0.2, 0.0]), np.radians(106)), door(0.03))
+    off = dataclasses.replace(s, search=dataclasses.replace(s.search, hinge_on_part=False))
+    assert hinge_on_part(SimpleNamespace(settings=off, grid=ctx.grid),
+                         rotation_about_line(z, np.array([0.75, -0.2, 0.0]), np.radians(106)), door(0.03))

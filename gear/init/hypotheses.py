@@ -96,6 +96,24 @@ def hinge_ok(ctx: SearchContext, T: np.ndarray, pts: np.ndarray | None = None) -
     return bool(ctx.grid.lookup(ctx.near_static, samples, outside=False).any())
 
 
+def hinge_on_part(ctx: SearchContext, T: np.ndarray, pts: np.ndarray, slack: float = 0.0) -> bool:
+    """False for a revolute motion whose axis passes farther from the part's points ``pts`` [n, 3] than
+    ``search.hinge_max_dist`` voxels plus the band around a hinge that stays static: a hinge is at the
+    part's edge, but the part's voxels within about (dilation + 1) / sin(angle) voxels of it (angle capped
+    at 90°) overlap themselves across the states and count as static. Two identical doors side by side
+    also fit as one door turned onto its neighbour's closed place, about a line out in front of both.
+    ``slack`` (scene units) widens the bound for a coarse search result."""
+    s = ctx.settings
+    deg = _degrees(T)
+    if not s.search.hinge_on_part or deg < s.prismatic_below_deg or len(pts) == 0:
+        return True
+    g = joint_from_transform(T, pts.mean(0), 0.0)
+    d = pts - g.origin
+    dist = np.linalg.norm(d - np.outer(d @ g.axis, g.axis), axis=1)  # [n] distance of each point from the axis
+    band = (s.grid.dilation + 1) / np.sin(np.radians(min(deg, 90.0)))
+    return bool(dist.min() <= (s.search.hinge_max_dist + band) * ctx.grid.size + slack)
+
+
 def near_object(occ_any: np.ndarray, radius: int) -> np.ndarray:
     """Dilation of the union occupancy by ``radius`` voxels."""
     return ndimage.binary_dilation(occ_any, structure=np.ones((3, 3, 3), bool), iterations=max(radius, 1))
@@ -118,6 +136,8 @@ def hypotheses(ctx: SearchContext, ci: int, search: ClusterPoints, full: Cluster
                                  s.support.color_angle_deg, sr.weight_blur)
     slides = registration.fft_search(pts, w, ctx.coarse, ctx.rotations[:1], sr.translation_peaks)
     turns = registration.fft_search(pts, w, ctx.coarse, ctx.rotations[1:], sr.peaks_per_rotation)
+    # turns about a line away from the part go before the peaks are thinned, or they can crowd out the right one
+    turns = [c for c in turns if hinge_on_part(ctx, c.T, pts, ctx.coarse.size)]
     cands = registration.distinct(slides, pts, 1.0 * ctx.coarse.size, sr.translation_peaks)
     cands += registration.distinct(turns, pts, 1.0 * ctx.coarse.size, sr.candidates_per_cluster)
     found = [Motion(c.T, "fft") for c in cands]
@@ -199,7 +219,8 @@ def _variants(ctx: SearchContext, m: Motion, score, pts: np.ndarray, raw: np.nda
         variants.append(Motion(local_search(snap, score, v), mv.source + "+snap"))
     # a small rotation is read as a prismatic joint, so it competes as the slide it will become
     # (a few-degree tilt can lay two flush fronts at different depths onto one plane)
-    return [mv for mv in variants if hinge_ok(ctx, mv.T, pts) and not 0 < _degrees(mv.T) < s.prismatic_below_deg
+    return [mv for mv in variants if hinge_ok(ctx, mv.T, pts) and hinge_on_part(ctx, mv.T, pts)
+            and not 0 < _degrees(mv.T) < s.prismatic_below_deg
             and (not s.search.slides_on_axes or _degrees(mv.T) > 0 or on_axes(mv.T[:3, 3], ctx.axes, s.search.axis_snap_deg))]
 
 

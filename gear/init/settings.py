@@ -69,6 +69,9 @@ class SearchSettings:
     hinge_at_body: bool = True
     """... and, where it runs alongside the part, within that distance of the static body (voxels occupied
     in both states): a hinge joins the part to the body (see gear.init.hypotheses.hinge_ok)."""
+    hinge_on_part: bool = True
+    """... and within that distance, plus the band near a hinge that stays static, of the part's own points:
+    a hinge is at the part's edge (see gear.init.hypotheses.hinge_on_part)."""
     planar_aspect: float = 3.0
     """PCA aspect ratio above which a component is planar (seed: 3)."""
 
