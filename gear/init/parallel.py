@@ -341,8 +341,9 @@ def prefer_parallel(ctx: SearchContext, sel: Selection, clusters: list[DynamicCl
                     min_voxels: int, max_parts: int | None = None, raw_of=None) -> Selection:
     """``sel`` with each explained cluster whose parallel-slide reading has more parts and costs less (by
     ``parallel.margin`` of the selection's gain there) re-read that way, never to more than ``max_parts``
-    parts in all (a given K); ``min_voxels`` the smallest body. The decision log gets one record per
-    cluster tried."""
+    parts in all (a given K); ``min_voxels`` the smallest body. With ``raw_of(cluster, mask)`` (the input
+    points of a cluster's voxels) each body may also turn (``turn_bodies``). The decision log gets one
+    record per cluster tried."""
     p = ctx.settings.parallel
     if not p.enabled:
         return sel
