@@ -36,7 +36,6 @@ from gear_twin.config import parse_set
 class InitBounds:
     """When the coarse init counts as right on one object: as many moving parts as the truth and every
     true joint matched by one of its type within these bounds (what the EM starts from)."""
-
     axis_ang_deg: float = 2.0
     """Axis Ang (degrees) at most this."""
     geo_deg: float = 5.0
@@ -48,7 +47,6 @@ class InitBounds:
 def init_motions(init) -> list[JointMotion]:
     """The init's joints as ``gear.metrics.JointMotion`` start -> end (its transforms map the canonical
     state to the other one, so an 'end' canonical state reverses the motion)."""
-
     sign = 1.0 if init.canonical == 0 else -1.0
     return [JointMotion(t, np.asarray(a, float), np.asarray(o, float), sign * float(q))
             for t, a, o, q in zip(init.joint_types, init.axes, init.origins, init.amounts)]
@@ -57,7 +55,6 @@ def init_motions(init) -> list[JointMotion]:
 def score_init(init, obj_dir: str, bounds: InitBounds = InitBounds()) -> dict:
     """{'parts_true', 'parts_found', 'types_found', 'right', 'axis_ang' (worst matched), 'geo_rev_deg',
     'geo_pri_frac' (worst matched, per type), 'joints'} of one init against ``obj_dir``/gt."""
-
     gt = load_gt(obj_dir)
     gts = [JointMotion(j.type, np.asarray(j.axis), np.asarray(j.origin), j.motion) for j in gt.joints]
     recs = match_joints(init_motions(init), gts)
@@ -77,7 +74,6 @@ def score_init(init, obj_dir: str, bounds: InitBounds = InitBounds()) -> dict:
 def run_init(capture: str, settings) -> tuple[object, float]:
     """(CoarseInit, seconds) of one capture with ``settings`` (gear.init.InitSettings), its input as the
     pipeline's: each state's fused train depth with normals and colours, free space from the train views."""
-
     scene = load_scene(capture, load_test=False)
     t0 = time.perf_counter()
     f = [fused_depth(st.train, settings.depth_voxel_frac) for st in scene.states]
@@ -91,7 +87,6 @@ def bench_init(o: SuiteOptions, out: str, say: Callable[[str], None] = print) ->
     """Synthesize the objects of ``o`` (as ``bench suite``), run and score the init on each; writes
     OUT/init.json and OUT/init.md and returns {'rows', 'summary'}. ``o.sets`` are ``init.FIELD=V`` flags
     over ``o.preset``; the other build options do not apply."""
-
     bad = [s for s in o.sets if not s.startswith("init.")]
     if bad:
         raise ValueError(f"bench init takes only init.* settings, got {bad}")
