@@ -36,6 +36,7 @@ from gear_twin.config import parse_set
 class InitBounds:
     """When the coarse init counts as right on one object: as many moving parts as the truth and every
     true joint matched by one of its type within these bounds (what the EM starts from)."""
+
     axis_ang_deg: float = 2.0
     """Axis Ang (degrees) at most this."""
     geo_deg: float = 5.0
