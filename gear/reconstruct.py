@@ -87,22 +87,35 @@ def surfel_normals_np(g) -> np.ndarray:
     return quat_to_matrix(g.quats.detach().double())[..., :, 2].numpy()
 
 
+def _init_on(scene, clouds: list[tuple], num_parts: int | None, init_settings):
+    """coarse_init on two (points, normals, colours) clouds, free space from the train views."""
+    return coarse_init(clouds[0][0], clouds[1][0], num_parts, init_settings, views0=scene.states[0].train,
+                       views1=scene.states[1].train, normals0=clouds[0][1], normals1=clouds[1][1],
+                       colors0=clouds[0][2], colors1=clouds[1][2])
+
+
+def depth_init(scene, num_parts: int | None, init_settings):
+    """(CoarseInit with labels per fused point [N], the two states' fused clouds as (points, normals,
+    colours)): the coarse init on each state's fused train depth, as the pipeline runs it by default
+    (``gear-twin bench init`` runs it alone)."""
+    fused = [fused_depth(st.train, init_settings.depth_voxel_frac) for st in scene.states]
+    clouds = [(f.points, f.normals, f.colors) for f in fused]
+    init = _init_on(scene, clouds, num_parts, init_settings)
+    init.evidence["input"] = "depth"
+    return init, clouds
+
+
 def init_stage(scene, g: list, num_parts: int | None, init_settings):
     """Coarse init on the two states' fused depth (or surfels, ``init_settings.points``); free space from
     the train views. Labels are returned per canonical surfel either way."""
     if init_settings.points == "surfels":
         clouds = [(x, surfel_normals_np(x), x.colors.detach().numpy()) for x in g]
-    elif init_settings.points == "depth":
-        fused = [fused_depth(st.train, init_settings.depth_voxel_frac) for st in scene.states]
-        clouds = [(f.points, f.normals, f.colors) for f in fused]
-    else:
-        raise ValueError(f"init.points must be 'depth' or 'surfels', got {init_settings.points!r}")
-    init = coarse_init(clouds[0][0], clouds[1][0], num_parts, init_settings, views0=scene.states[0].train,
-                       views1=scene.states[1].train, normals0=clouds[0][1], normals1=clouds[1][1],
-                       colors0=clouds[0][2], colors1=clouds[1][2])
-    init.evidence["input"] = init_settings.points
-    if init_settings.points == "surfels":
+        init = _init_on(scene, clouds, num_parts, init_settings)
+        init.evidence["input"] = "surfels"
         return init
+    if init_settings.points != "depth":
+        raise ValueError(f"init.points must be 'depth' or 'surfels', got {init_settings.points!r}")
+    init, clouds = depth_init(scene, num_parts, init_settings)
     pts = np.asarray(clouds[init.canonical][0], dtype=np.float64)
     _, idx = cKDTree(pts).query(g[init.canonical].means.detach().double().numpy())
     return dataclasses.replace(init, labels=np.asarray(init.labels)[idx])  # [N_surfels] part per surfel

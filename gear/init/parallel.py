@@ -31,7 +31,7 @@ from scipy.spatial import cKDTree
 from gear.init import hypotheses as hyp, scoring
 from gear.init.hypotheses import SearchContext, nearest_axis, on_axes
 from gear.init.selection import DynamicCluster, Part, Selection
-from gear.maths import classify_motion
+from gear.maths import classify_motion, joint_transform
 
 log = logging.getLogger(__name__)
 
@@ -276,8 +276,8 @@ def turn_bodies(ctx: SearchContext, ci: int, cl: DynamicCluster, r: Reading, raw
     bonus, cost, body = s.costs.coverage_bonus, r.cost.copy(), r.body.copy()
     eff = np.zeros(len(cost))  # [n] effective voxel cost under each voxel's motion
 
-    def evaluate(T, m):  # (effective costs, raw costs) of the voxels ``m`` moved by ``T``
-        c, cov = scoring.evaluate(T, cl.voxels.take(m), ctx.other, ctx.grid, s.support, s.costs)
+    def evaluate(T, vox):  # (effective costs, raw costs) of the voxels ``vox`` moved by ``T``
+        c, cov = scoring.evaluate(T, vox, ctx.other, ctx.grid, s.support, s.costs)
         return effective(c, cov, bonus), c
 
     pool = [(T, "parallel-kept") for T in kept]  # motions a body may share: [4, 4] and its source
@@ -285,13 +285,14 @@ def turn_bodies(ctx: SearchContext, ci: int, cl: DynamicCluster, r: Reading, raw
     chosen = []  # per body: (motion [4, 4], source), or None when it joined an earlier body
     for b, t in enumerate(r.lengths):
         m = body == b
-        T = _slide(r.axis, t)
-        e_s, c_s = evaluate(T, m)
-        shared = [evaluate(Tp, m) for Tp, _ in pool]
+        vox = cl.voxels.take(m)
+        T = joint_transform("prismatic", r.axis, r.axis, t)
+        e_s, c_s = evaluate(T, vox)
+        shared = [evaluate(Tp, vox) for Tp, _ in pool]
         k = int(np.argmin([e.sum() for e, _ in shared])) if shared else -1
         best = min([e_s.sum()] + [e.sum() for e, _ in shared])
         turns = [(effective(h.cost, h.covers, bonus), h) for h in hyp.hypotheses(
-            ctx, ci, cl.voxels.take(m), cl.voxels.take(m), raw_of(m)[: s.icp.points])
+            ctx, ci, vox, vox, raw_of(m)[: s.icp.points])
             if classify_motion(h.T, np.radians(s.prismatic_below_deg)) == "revolute"]
         turn = min(turns, key=lambda x: float(x[0].sum()), default=None)
         if turn is not None and turn[0].sum() < best - s.parallel.min_gain * m.sum():
@@ -317,13 +318,6 @@ def turn_bodies(ctx: SearchContext, ci: int, cl: DynamicCluster, r: Reading, raw
     lengths = tuple(float(np.linalg.norm(chosen[b][0][:3, 3])) for b in keep)
     return [chosen[b][0] for b in keep], [chosen[b][1] for b in keep], dataclasses.replace(
         r, lengths=lengths, body=new_id[body], cost=cost, total=float(eff.sum()))
-
-
-def _slide(u: np.ndarray, t: float) -> np.ndarray:
-    """[4, 4] translation by ``t`` along ``u`` [3]."""
-    T = np.eye(4)
-    T[:3, 3] = t * u
-    return T
 
 
 def current_total(cl: DynamicCluster, lab: np.ndarray, parts: tuple[Part, ...], ctx: SearchContext) -> float:
@@ -361,7 +355,8 @@ def prefer_parallel(ctx: SearchContext, sel: Selection, clusters: list[DynamicCl
             held_T = [parts[k - 1].T for k in np.unique(lab[lab > 0])]
             motions, sources, r = turn_bodies(ctx, ci, cl, r, lambda m, c=cl: raw_of(c, m), held_T)
         else:
-            motions, sources = [_slide(r.axis, t) for t in r.lengths], ["parallel-slide"] * len(r.lengths)
+            motions = [joint_transform("prismatic", r.axis, r.axis, t) for t in r.lengths]
+            sources = ["parallel-slide"] * len(r.lengths)
         before = current_total(cl, lab, tuple(parts), ctx)
         gain = float(cl.identity.sum()) - before
         n_before = len(np.unique(lab[lab > 0]))

@@ -20,11 +20,10 @@ from typing import Callable
 import numpy as np
 
 from gear.errors import NoMotionError
-from gear.init import coarse_init
 from gear.io import load_scene
 from gear.io.gt import load_gt
 from gear.metrics import JointMotion, match_joints
-from gear.recon.init_from_depth import fused_depth
+from gear.reconstruct import depth_init
 from gear_twin.bench.options import SuiteOptions
 from gear_twin.bench.score import gt_diagonal, worst
 from gear_twin.bench.suite import plan, synthesize
@@ -73,14 +72,14 @@ def score_init(init, obj_dir: str, bounds: InitBounds = InitBounds()) -> dict:
 
 
 def run_init(capture: str, settings) -> tuple[object, float]:
-    """(CoarseInit, seconds) of one capture with ``settings`` (gear.init.InitSettings), its input as the
-    pipeline's: each state's fused train depth with normals and colours, free space from the train views."""
+    """(CoarseInit, seconds) of one capture with ``settings`` (gear.init.InitSettings), run as the pipeline
+    runs it (gear.reconstruct.depth_init: each state's fused train depth, free space from the train
+    views). ``init.points = surfels`` needs fitted surfels, which this benchmark does not make."""
+    if settings.points != "depth":
+        raise ValueError(f"bench init runs the init on fused depth (init.points=depth), got init.points={settings.points!r}")
     scene = load_scene(capture, load_test=False)
     t0 = time.perf_counter()
-    f = [fused_depth(st.train, settings.depth_voxel_frac) for st in scene.states]
-    init = coarse_init(f[0].points, f[1].points, None, settings, views0=scene.states[0].train,
-                       views1=scene.states[1].train, normals0=f[0].normals, normals1=f[1].normals,
-                       colors0=f[0].colors, colors1=f[1].colors)
+    init, _ = depth_init(scene, None, settings)
     return init, time.perf_counter() - t0
 
 
