@@ -5,11 +5,12 @@
   ``approach_from`` in front of the handle towards the site; the first geometry it touches must belong to
   the site's part (or a part it carries), not to the base or another part, and it must touch something
   before it is a handle's width past the site.
-- push response: each movable joint, from closed (q = 0), gets the same generalized force for ``push_s`` in
-  MuJoCo (the MJCF, ``qfrc_applied``) and in PyBullet (the URDF through ``twin.sim.load_pybullet``, an
-  external torque about / force along the joint axis); force = friction + gravity load + damping ×
-  (``push_travel`` × the observed opening / ``push_s``), all read from the MuJoCo model. The two travels
-  must agree within ``push_tol``.
+- push response: each movable joint, from closed (q = 0), gets the same generalized force in MuJoCo (the
+  MJCF, ``qfrc_applied``) and in PyBullet (the URDF through ``twin.sim.load_pybullet``, an external torque
+  about / force along the joint axis); force = (friction + gravity load) × (1 + ``push_excess``) + damping ×
+  (``push_travel`` × the observed opening / ``push_s``), all read from the MuJoCo model. The push lasts until
+  MuJoCo's travel reaches ``push_travel`` × the opening (at most ``push_s``), and PyBullet's travel after as
+  many of its own steps is compared with MuJoCo's at that time: the two must agree within ``push_tol``.
 - rest stability: left alone for ``rest_s`` (gravity on) at the ``closed`` and ``open`` keyframes, no joint
   drifts more than ``rest_drift_rad`` (hinge) / ``rest_drift_rel`` × diagonal (slide), in either simulator.
 """
@@ -28,6 +29,9 @@ from sim_checks.settings import CheckSettings, InteractionSettings
 GROUP = "interaction"
 FINGER = "gear_check_finger"
 HANDLE_SUFFIX = "_handle"
+PUSH_MIN_STEPS = 10
+"""A push lasts at least this many PyBullet steps, so a joint that reaches its travel at once is still
+compared over more than a step or two of either integrator."""
 
 
 def keyframes(setup: Setup) -> dict[str, dict[str, float]]:
@@ -110,29 +114,43 @@ def _push_force(model, j: int, q_open: float, settings: InteractionSettings) -> 
         mj.set_q(model, data, {model.joint(j).name: q})
         load = max(load, abs(float(data.qfrc_bias[dof])))
     rate = settings.push_travel * abs(q_open) / settings.push_s
-    return float(model.dof_frictionloss[dof]) + load + float(model.dof_damping[dof]) * rate
+    resistance = float(model.dof_frictionloss[dof]) + load
+    return resistance * (1.0 + settings.push_excess) + float(model.dof_damping[dof]) * rate
 
 
-def _mujoco_push(model, name: str, force: float, seconds: float) -> float:
+def _mujoco_push(model, name: str, force: float, seconds: float, travel: float,
+                 min_seconds: float) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo's travel under ``force`` until it reaches ``travel`` (and ``min_seconds`` have passed) or
+    ``seconds`` pass: (times [T], travels [T])."""
     data = mujoco.MjData(model)
     mj.set_q(model, data, {})
     j = model.joint(name).id
+    adr, q0 = model.jnt_qposadr[j], model.qpos0[model.jnt_qposadr[j]]
+    times, moved = [0.0], [0.0]
     for _ in range(int(round(seconds / model.opt.timestep))):
         data.qfrc_applied[model.jnt_dofadr[j]] = force
         mujoco.mj_step(model, data)
-    return float(data.qpos[model.jnt_qposadr[j]] - model.qpos0[model.jnt_qposadr[j]])
+        times.append(float(data.time))
+        moved.append(float(data.qpos[adr] - q0))
+        if abs(moved[-1]) >= travel and data.time >= min_seconds:
+            break
+    return np.array(times), np.array(moved)
 
 
-def _pybullet_push(s: pb.Session, name: str, axis: np.ndarray, force: float, seconds: float) -> float:
-    """Travel after ``seconds`` of ``force`` about / along the world ``axis`` [3] (the MJCF's; PyBullet states
-    its joint axes in the link's principal inertia frame)."""
+def pybullet_timestep(s: pb.Session) -> float:
+    """The session's fixed step (s)."""
+    return float(pb.p.getPhysicsEngineParameters(physicsClientId=s.client)["fixedTimeStep"])
+
+
+def _pybullet_push(s: pb.Session, name: str, axis: np.ndarray, force: float, steps: int) -> float:
+    """Travel after ``steps`` steps of ``force`` about / along the world ``axis`` [3] (the MJCF's; PyBullet
+    states its joint axes in the link's principal inertia frame)."""
     p = pb.p
     pb.set_q(s, {})
     pb.free_joints(s)
     i, kind = s.joints[name][0], s.joints[name][1]
     axis = np.asarray(axis, float) / np.linalg.norm(axis)  # a hinge's axis does not turn as it opens
-    dt = p.getPhysicsEngineParameters(physicsClientId=s.client)["fixedTimeStep"]
-    for _ in range(int(round(seconds / dt))):
+    for _ in range(steps):
         if kind == "revolute":
             p.applyExternalTorque(s.body, i, (force * axis).tolist(), p.WORLD_FRAME, physicsClientId=s.client)
         else:
@@ -153,11 +171,16 @@ def push_rows(setup: Setup, loaded: Loaded, settings: InteractionSettings) -> li
             rows.append(flag(GROUP, f"push/{jt.name}", False, "joint missing in the URDF"))
             continue
         force = _push_force(model, model.joint(jt.name).id, opened[jt.name], settings)
-        a = _mujoco_push(model, jt.name, force, settings.push_s)
-        b = _pybullet_push(loaded.pb, jt.name, jt.axis, force, settings.push_s)
+        dt = pybullet_timestep(loaded.pb)
+        times, moved = _mujoco_push(model, jt.name, force, settings.push_s, settings.push_travel * abs(opened[jt.name]),
+                                    PUSH_MIN_STEPS * dt)
+        steps = max(int(np.floor(times[-1] / dt + 1e-9)), 1)
+        b = _pybullet_push(loaded.pb, jt.name, jt.axis, force, steps)
+        a = float(np.interp(steps * dt, times, moved))  # MuJoCo's travel at PyBullet's last step
         unit = "N·m" if jt.type == "revolute" else "N"
         rows.append(bound(GROUP, f"push/{jt.name}", abs(b - a) / max(abs(a), 1e-9), settings.push_tol, unit="rel",
-                          detail=f"{force:.4g} {unit} for {settings.push_s:g} s: MuJoCo {a:.4g}, PyBullet {b:.4g}"))
+                          detail=f"{force:.4g} {unit} for {steps * dt:.3g} s: MuJoCo {a:.4g}, "
+                                 f"PyBullet {b:.4g}"))
     return rows
 
 

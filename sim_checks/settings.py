@@ -109,9 +109,15 @@ class InteractionSettings:
     approach_from: float = 0.1
     """The fingertip starts this far in front of the handle, along the site's approach axis (rel)."""
     push_s: float = 1.0
-    """Each movable joint, from closed, is pushed for this long by the same generalized force in both simulators."""
+    """Longest push: each movable joint, from closed, gets the same generalized force in both simulators until
+    MuJoCo's travel reaches ``push_travel`` of the observed opening, or for this long."""
     push_travel: float = 0.25
-    """The push is friction + gravity load + damping × (this share of the observed opening per ``push_s``)."""
+    """The push ends where MuJoCo has moved the joint this share of its observed opening; the damping term of
+    the force is damping × this travel per ``push_s``."""
+    push_excess: float = 0.5
+    """The push exceeds the joint's static resistance (friction + the larger gravity load of closed and open)
+    by this share of it. A push that only just balances the resistance leaves a net force of a percent or
+    so of it, and the travel then turns on how each simulator models static friction, not on the asset."""
     push_tol: float = 0.25
     """Largest |PyBullet travel − MuJoCo travel| / MuJoCo travel after the push."""
     rest_s: float = 5.0

@@ -283,3 +283,42 @@ def test_readme_opens_the_door_by_its_handle_in_both_simulators(assets, tmp_path
         opened.append(float(re.search(r"open by (\S+) rad", out.stdout).group(1)))
     mj, pb = opened
     assert mj > 0.2 and abs(pb - mj) <= 0.25 * mj, opened
+
+
+def test_push_exceeds_the_resistance_and_catches_a_urdf_three_times_heavier(tmp_path):
+    """A 0.33 m laptop lid whose hinge friction holds it at any angle. The push exceeds friction + gravity
+    load by ``push_excess`` of it: a push that only just balanced them left a net torque of ~1% of the
+    friction, and on a built lid the two simulators' static-friction models then decided the travel
+    (2.45 rad in MuJoCo, 0.93 in PyBullet). Both agree on the exported lid; a URDF whose lid is three times
+    heavier than the MJCF's lags MuJoCo's travel and fails."""
+    from lxml import etree
+
+    from sim_checks import mujoco as mj
+    from sim_checks import validate
+    from sim_checks.interaction_dynamics import _push_force
+    from sim_checks.settings import InteractionSettings
+
+    obj = observed_span(procedural.make("laptop", seed=0, scale=0.33))
+    paths = export(obj, str(tmp_path / "laptop"), FAST)
+    model = mj.load(paths.mjcf).model
+    j = model.joint(0).id
+    dof, q_open = model.jnt_dofadr[j], max(obj.joints[0].state_values.values())
+    data = mujoco.MjData(model)
+    load = 0.0
+    for q in (0.0, q_open):
+        mj.set_q(model, data, {model.joint(j).name: q})
+        load = max(load, abs(float(data.qfrc_bias[dof])))
+    s = InteractionSettings()
+    assert _push_force(model, j, q_open, s) >= (1 + s.push_excess) * (model.dof_frictionloss[dof] + load)
+    row = next(c for c in validate(paths).checks if c.name.startswith("push/"))
+    assert row.passed, row.detail
+    tree = etree.parse(paths.urdf)
+    lid = tree.find(".//joint[@type='revolute']/child").get("link")
+    inertial = tree.find(f".//link[@name='{lid}']/inertial")
+    inertial.find("mass").set("value", str(3.0 * float(inertial.find("mass").get("value"))))
+    inertia = inertial.find("inertia")
+    for k, v in inertia.attrib.items():
+        inertia.set(k, str(3.0 * float(v)))
+    tree.write(paths.urdf)
+    bad = next(c for c in validate(paths).checks if c.name.startswith("push/"))
+    assert not bad.passed and bad.value > 0.5, bad.detail
