@@ -6,8 +6,8 @@ Rows per state: 'iou' (mean silhouette IoU over views), 'depth' (mean over views
 error| where both see the object, / diagonal) and 'depth-parts' (the worst part: mean |depth error| over
 all the pixels the simulated part covers in all views, pooled, / diagonal — a misplaced door shows here
 even when the static body dominates the image, while a view that sees a part only through a sliver
-counts for the few pixels it has). Part pixels come from the simulated render only; the capture's ground truth is
-never read.
+counts for the few pixels it has). Part pixels come from the simulated render only; the capture's ground
+truth is never read.
 """
 from __future__ import annotations
 

@@ -142,7 +142,8 @@ def test_depth_parts_pools_pixels_so_a_sliver_view_weighs_as_its_pixels():
     err, pixels, nviews, worst = pooled_part_errors(views)["drawer"]
     assert pixels == 8030 and nviews == 11 and worst == pytest.approx(1.2)
     assert err == pytest.approx((0.004 * 8000 + 1.2 * 30) / 8030)
-    row = next(r for r in _state_rows("start", views, [f"v{i}" for i in range(11)], diag, s) if r.name == "start/depth-parts")
+    rows = _state_rows("start", views, [f"v{i}" for i in range(11)], diag, s)
+    row = next(r for r in rows if r.name == "start/depth-parts")
     assert row.passed and "drawer" in row.detail
     # the same drawer 2% of the diagonal off wherever it is seen fails, however its views are weighted
     bad = [_view({"base": 0.004, "drawer": 0.04}, {"base": 4000, "drawer": n}) for n in (800, 30, 300)]
