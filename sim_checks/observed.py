@@ -3,11 +3,10 @@
 depth, per view and per state; write side-by-side PNGs (observed | simulated | error map).
 
 Rows per state: 'iou' (mean silhouette IoU over views), 'depth' (mean over views of the mean |depth
-error| where both see the object, / diagonal) and 'depth-parts' (the worst part: mean |depth error| over
-all the pixels the simulated part covers in all views, pooled, / diagonal — a misplaced door shows here
-even when the static body dominates the image, while a view that sees a part only through a sliver
-counts for the few pixels it has). Part pixels come from the simulated render only; the capture's ground
-truth is never read.
+error| where both see the object, / diagonal) and 'depth-parts' (the worst part: depth error over the
+pixels the simulated part covers, / diagonal — a misplaced door shows here even when the static body
+dominates the image). Part pixels come from the simulated render only; the capture's ground truth is
+never read.
 """
 from __future__ import annotations
 
@@ -76,14 +75,12 @@ def compare_view(obs, sim, parts: tuple[str, ...], focal: float, edge_px: int = 
     iou = silhouette_iou(alpha, sim.alpha)
     skip = depth_edges(sim.depth, sim.alpha, edge_px, edge_slope, focal)
     mae, n = depth_mae(depth, sim.depth, sim.alpha, skip=skip)
-    per_part, part_pixels = {}, {}
+    per_part = {}
     for k, name in enumerate(parts):
         m = (sim.part_ids == k) & (depth > 0) & ~skip
         if m.sum() >= MIN_PART_PIXELS:
             per_part[name] = float(np.abs(sim.depth[m] - depth[m]).mean())
-            part_pixels[name] = int(m.sum())
-    return {"iou": iou, "depth_mae": mae, "depth_pixels": n, "part_depth_mae": per_part,
-            "part_depth_pixels": part_pixels}
+    return {"iou": iou, "depth_mae": mae, "depth_pixels": n, "part_depth_mae": per_part}
 
 
 def _state_rows(state: str, views: list[dict], names: list[str], diag: float, settings: ObservedSettings) -> list[Check]:
@@ -101,32 +98,16 @@ def _state_rows(state: str, views: list[dict], names: list[str], diag: float, se
     rows.append(bound("observed", f"{state}/depth", mean_mae / diag, settings.depth_tol, unit="rel",
                       detail=f"{mean_mae:.4g} scene units; worst {names[wd]}: {maes[wd]:.4g}; "
                              f"{int((~ok).sum())} views without overlap"))
-    pooled = pooled_part_errors(views)
-    if pooled:
-        worst = max(pooled, key=lambda p: pooled[p][0])
-        err, pixels, nviews, view_max = pooled[worst]
-        rows.append(bound("observed", f"{state}/depth-parts", err / diag, settings.depth_tol, unit="rel",
-                          detail=f"worst part {worst}: {err:.4g} scene units over {pixels} pixels in {nviews} views "
-                                 f"(its worst view {view_max:.4g})"))
-    return rows
-
-
-def pooled_part_errors(views: list[dict]) -> dict[str, tuple[float, int, int, float]]:
-    """Part -> (mean |depth error| over all its pixels in all views, pixels, views, worst view's mean).
-
-    Pooled over pixels rather than averaged over views: a grazing view in which a part shows only through
-    a sliver (or a hole in another part's mesh) weighs as the few pixels it has, where a per-view mean
-    let one such view outweigh a dozen in which the part is plainly seen."""
-    sums: dict[str, list] = {}
+    part_vals: dict[str, list] = {}
     for v in views:
         for p, e in v["part_depth_mae"].items():
-            n = v["part_depth_pixels"][p]
-            acc = sums.setdefault(p, [0.0, 0, 0, 0.0])
-            acc[0] += e * n
-            acc[1] += n
-            acc[2] += 1
-            acc[3] = max(acc[3], e)
-    return {p: (s / max(n, 1), n, k, m) for p, (s, n, k, m) in sums.items()}
+            part_vals.setdefault(p, []).append(e)
+    if part_vals:
+        means = {p: float(np.mean(e)) for p, e in part_vals.items()}
+        worst = max(means, key=means.get)
+        rows.append(bound("observed", f"{state}/depth-parts", means[worst] / diag, settings.depth_tol, unit="rel",
+                          detail=f"worst part {worst}: {means[worst]:.4g} scene units over {len(part_vals[worst])} views"))
+    return rows
 
 
 def run(files: AssetFiles, obj_dir: str, setup: Setup | None, settings: CheckSettings, checks: list[Check],

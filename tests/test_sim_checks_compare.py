@@ -9,7 +9,6 @@ import pytest
 from gear.maths import joint_transform as screw
 from sim_checks.compare import RefJoint, chain_motions, depth_mae, inv, motion_error, pose, silhouette_iou
 from sim_checks.report import CheckReport, bound, flag, save_report
-from sim_checks.settings import ObservedSettings
 
 
 def _rot(axis, deg):
@@ -126,26 +125,3 @@ def test_screw_pitch_is_the_slide_along_the_rotation_axis():
     M[:3, 3] += [0, 0, 0.02]
     assert screw_pitch(M) == pytest.approx(0.02, abs=1e-12)
     assert screw_pitch(screw("prismatic", np.array([1.0, 0, 0]), np.zeros(3), 0.5)) == 0.0
-
-
-def _view(errs: dict, pixels: dict) -> dict:
-    return {"iou": 0.97, "depth_mae": 0.01, "depth_pixels": 5000, "part_depth_mae": errs, "part_depth_pixels": pixels}
-
-
-def test_depth_parts_pools_pixels_so_a_sliver_view_weighs_as_its_pixels():
-    from sim_checks.observed import _state_rows, pooled_part_errors
-
-    diag, s = 2.0, ObservedSettings()
-    # a drawer plainly seen in ten views 0.2% of the diagonal off, and once through a 30-pixel hole 60% off
-    views = [_view({"base": 0.004, "drawer": 0.004}, {"base": 4000, "drawer": 800}) for _ in range(10)]
-    views.append(_view({"base": 0.004, "drawer": 1.2}, {"base": 4000, "drawer": 30}))
-    err, pixels, nviews, worst = pooled_part_errors(views)["drawer"]
-    assert pixels == 8030 and nviews == 11 and worst == pytest.approx(1.2)
-    assert err == pytest.approx((0.004 * 8000 + 1.2 * 30) / 8030)
-    rows = _state_rows("start", views, [f"v{i}" for i in range(11)], diag, s)
-    row = next(r for r in rows if r.name == "start/depth-parts")
-    assert row.passed and "drawer" in row.detail
-    # the same drawer 2% of the diagonal off wherever it is seen fails, however its views are weighted
-    bad = [_view({"base": 0.004, "drawer": 0.04}, {"base": 4000, "drawer": n}) for n in (800, 30, 300)]
-    row = next(r for r in _state_rows("start", bad, ["a", "b", "c"], diag, s) if r.name == "start/depth-parts")
-    assert not row.passed and row.value == pytest.approx(0.02)
