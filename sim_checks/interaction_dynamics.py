@@ -125,7 +125,8 @@ def _mujoco_push(model, name: str, force: float, seconds: float, travel: float,
     data = mujoco.MjData(model)
     mj.set_q(model, data, {})
     j = model.joint(name).id
-    adr, q0 = model.jnt_qposadr[j], model.qpos0[model.jnt_qposadr[j]]
+    adr = model.jnt_qposadr[j]
+    q0 = model.qpos0[adr]
     times, moved = [0.0], [0.0]
     for _ in range(int(round(seconds / model.opt.timestep))):
         data.qfrc_applied[model.jnt_dofadr[j]] = force
@@ -135,11 +136,6 @@ def _mujoco_push(model, name: str, force: float, seconds: float, travel: float,
         if abs(moved[-1]) >= travel and data.time >= min_seconds:
             break
     return np.array(times), np.array(moved)
-
-
-def pybullet_timestep(s: pb.Session) -> float:
-    """The session's fixed step (s)."""
-    return float(pb.p.getPhysicsEngineParameters(physicsClientId=s.client)["fixedTimeStep"])
 
 
 def _pybullet_push(s: pb.Session, name: str, axis: np.ndarray, force: float, steps: int) -> float:
@@ -171,7 +167,7 @@ def push_rows(setup: Setup, loaded: Loaded, settings: InteractionSettings) -> li
             rows.append(flag(GROUP, f"push/{jt.name}", False, "joint missing in the URDF"))
             continue
         force = _push_force(model, model.joint(jt.name).id, opened[jt.name], settings)
-        dt = pybullet_timestep(loaded.pb)
+        dt = pb.timestep(loaded.pb)
         times, moved = _mujoco_push(model, jt.name, force, settings.push_s, settings.push_travel * abs(opened[jt.name]),
                                     PUSH_MIN_STEPS * dt)
         steps = max(int(np.floor(times[-1] / dt + 1e-9)), 1)

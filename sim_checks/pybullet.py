@@ -75,6 +75,11 @@ def connect_and_load(urdf: str, timestep: float = 1.0 / 240.0) -> Session:
     return Session(cid, body, table, tuple(msgs))
 
 
+def timestep(s: Session) -> float:
+    """The session's fixed step (s)."""
+    return float(p.getPhysicsEngineParameters(physicsClientId=s.client)["fixedTimeStep"])
+
+
 def free_joints(s: Session) -> None:
     """Hand every joint back to the URDF's joint friction (after servo runs)."""
     free_body_joints(s.body, s.client)
@@ -128,7 +133,7 @@ def drive(s: Session, q_from: dict[str, float], q_to: dict[str, float], *, ramp_
           force_scale: float = 1.0) -> dict[str, np.ndarray]:
     """Reset to ``q_from``, ramp POSITION_CONTROL targets to ``q_to`` over ``ramp_s``, hold ``settle_s``
     (gravity on); final link poses."""
-    dt = p.getPhysicsEngineParameters(physicsClientId=s.client)["fixedTimeStep"]
+    dt = timestep(s)
     set_q(s, q_from)
     forces = motor_forces(s, force_scale)
     n_ramp, n_total = int(ramp_s / dt), int((ramp_s + settle_s) / dt)
@@ -141,7 +146,7 @@ def drive(s: Session, q_from: dict[str, float], q_to: dict[str, float], *, ramp_
 
 def simulate(s: Session, q_start: dict[str, float], seconds: float, targets=None, force_scale: float = 1.0) -> Run:
     """``seconds`` from ``q_start``: joints free (URDF friction only) or tracking ``targets(t) -> dict``."""
-    dt = p.getPhysicsEngineParameters(physicsClientId=s.client)["fixedTimeStep"]
+    dt = timestep(s)
     set_q(s, q_start)
     free_joints(s)
     forces = motor_forces(s, force_scale)
