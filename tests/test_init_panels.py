@@ -130,3 +130,43 @@ def test_a_hinge_is_at_the_part_s_edge():
     off = dataclasses.replace(s, search=dataclasses.replace(s.search, hinge_on_part=False))
     assert hinge_on_part(SimpleNamespace(settings=off, grid=ctx.grid),
                          rotation_about_line(z, np.array([0.75, -0.2, 0.0]), np.radians(106)), door(0.03))
+
+
+def test_edge_pivots_are_the_outline_corners_and_beyond():
+    """gear.init.hypotheses.edge_pivots: seen along z, a 0.5 x 0.02 door's outline corners are pivots, and
+    each is also moved out along its direction by the given reach (where a hinge's static band ends)."""
+    from gear.init.hypotheses import edge_pivots
+
+    rng = np.random.default_rng(0)
+    door = np.c_[0.1 + 0.5 * rng.random(3000), 0.02 * rng.random(3000), rng.random(3000)]
+    piv = edge_pivots(door, np.array([0.0, 0.0, 1.0]), 8, np.array([0.0, 0.05]))
+    near, out = piv[: len(piv) // 2], piv[len(piv) // 2:]
+    assert np.isclose(near[:, 0].min(), door[:, 0].min()) and np.isclose(near[:, 0].max(), door[:, 0].max())
+    assert out[:, 0].min() < door[:, 0].min() - 0.03 and out[:, 0].max() > door[:, 0].max() + 0.03
+    assert np.allclose(np.linalg.norm((out - near)[:, :2], axis=1), 0.05)
+    assert np.allclose(out[:, 2], near[:, 2])  # moved across the axis only
+
+
+@pytest.mark.parametrize("edge", [2, 0])
+def test_edge_turns_make_a_four_part_counter_right(tmp_path, edge):
+    """A random 4-unit counter (dev seed 8: three doors and a drawer), at the synth defaults. With the edge
+    turns (rotations about a part's outline corners, gear.init.hypotheses.edge_turns) the init is right.
+    Without them it is not: at this writing one door turns 5.8° (Geo) off and a fifth, spurious part is
+    accepted. (On dev counter-2 the FFT's peaks for a shut door's rotation all land it on other fronts,
+    about lines far from the door; see docs/BENCHMARKS.md.)"""
+    from benchgen.families import make_random
+    from benchgen.synth import SynthSettings, synthesize
+    from gear_twin.bench.init import run_init, score_init
+    from gear_twin.build import pipeline_settings
+    from gear_twin.config import parse_set
+
+    out = str(tmp_path / "counter-8")
+    synthesize(make_random(8, family="counter"), out, SynthSettings(seed=8))
+    s = pipeline_settings("fast", parse_set([f"init.search.edge_turns={edge}"])).init
+    init, _ = run_init(out, s)
+    sc = score_init(init, out)
+    if edge:
+        assert sc["right"], (init.joint_types, sc["joints"])
+        assert any("edge" in d.get("source", "") for d in init.evidence["decisions"]), init.evidence["decisions"]
+    else:
+        assert not sc["right"], (init.joint_types, sc["joints"])

@@ -91,7 +91,8 @@ def test_columns_are_cells_normal_to_the_axis():
 def test_a_door_in_one_component_with_a_pulled_drawer_turns(tmp_path, turn):
     """A random 3-unit counter (dev seed 5: a drawer pulled 0.19 beside a door opened 63°, one dynamic
     component, and another door): the parallel-slide reading cuts the component into a slide and a second
-    'slide' that is the door; searched again on its own, that body turns. Without it the door is a slide."""
+    'slide' that is the door; searched again on its own, that body turns. Without it the door is a slide.
+    The edge turns are off here: they find this door in the component's own search."""
     from benchgen.families import make_random
     from benchgen.synth import SynthSettings, synthesize
     from gear_twin.bench.init import run_init, score_init
@@ -101,7 +102,9 @@ def test_a_door_in_one_component_with_a_pulled_drawer_turns(tmp_path, turn):
     from gear_twin.build import pipeline_settings
     from gear_twin.config import parse_set
 
-    s = pipeline_settings("fast", parse_set([f"init.parallel.turn_bodies={str(turn).lower()}"])).init
+    # without the edge turns (gear.init.hypotheses.edge_turns), which find this door before the reading
+    s = pipeline_settings("fast", parse_set([f"init.parallel.turn_bodies={str(turn).lower()}",
+                                             "init.search.edge_turns=0"])).init
     init, _ = run_init(out, s)
     sc = score_init(init, out)
     types = sorted(init.joint_types)

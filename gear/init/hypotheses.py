@@ -1,6 +1,7 @@
 """Motion hypotheses for one dynamic cluster: exhaustive voxel-overlap search on a coarse grid, plane
-hinges for planar parts, each polished by an exact local translation search, ICP and a prismatic
-snap, and filtered by the hinge prior (a revolute axis passes next to the object it belongs to)."""
+hinges for planar parts, turns about the part's own outline corners (edge turns), each polished by an
+exact local translation search, ICP and a prismatic snap, and filtered by the hinge prior (a revolute axis
+passes next to the object it belongs to)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -154,6 +155,7 @@ def hypotheses(ctx: SearchContext, ci: int, search: ClusterPoints, full: Cluster
         return float(cost.sum()) - s.costs.coverage_bonus * len(np.unique(covers[covers >= 0]))
 
     found += [Motion(T, "axis-slide") for T in axis_slides(ctx, score, sr.axis_slides)]
+    found += [Motion(T, "edge") for T in edge_turns(ctx, search, sr.edge_turns)]
     out = []
     for m in found:
         variants = _variants(ctx, m, score, pts, raw)
@@ -190,6 +192,66 @@ def axis_slides(ctx: SearchContext, score, n: int) -> list[np.ndarray]:
             best.append((float(sc[k]), joint_transform("prismatic", a, a, sign * ts[k])))
     best.sort(key=lambda x: x[0])
     return [T for _, T in best[:n]]
+
+
+def edge_pivots(pts: np.ndarray, axis: np.ndarray, k: int, reach: np.ndarray) -> np.ndarray:
+    """[m, 3] pivots for turns about ``axis`` [3]: the points of ``pts`` [n, 3] farthest out along ``k``
+    directions evenly spaced in the plane across the axis (the corners of the part's outline seen along
+    it), each also moved out along its direction by every distance in ``reach`` [r] (scene units): the
+    part's voxels near a hinge overlap themselves across the states and count as static, so the visible
+    part ends short of its hinge."""
+    a = axis / np.linalg.norm(axis)
+    e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(a, e1)
+    q = np.stack([pts @ e1, pts @ e2], axis=1)  # [n, 2]
+    ang = np.arange(k) * 2.0 * np.pi / k
+    dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # [k, 2]
+    far, first = np.unique(np.argmax(q @ dirs.T, axis=0), return_index=True)
+    out3 = dirs[first] @ np.stack([e1, e2])  # [m, 3] outward direction of each corner
+    return (pts[far][None] + np.asarray(reach)[:, None, None] * out3[None]).reshape(-1, 3)
+
+
+def edge_turns(ctx: SearchContext, search: ClusterPoints, n: int) -> list[np.ndarray]:
+    """The ``n`` best turns (distinct by a coarse voxel) among every searched rotation about a line through
+    the part's outline corners (``edge_pivots``), scored on a subsample of ``search``'s voxels. A hinge runs
+    along a part's edge; the FFT's translation peaks per rotation need not include the one that puts it
+    there (a door turned flat lands as well on any front along the same plane)."""
+    s, v = ctx.settings, ctx.grid.size
+    sr = s.search
+    if n <= 0 or len(search.points) < 10:
+        return []
+    pts = search.points
+    step = max(1, len(pts) // sr.edge_sample)
+    sub = search.take(np.arange(0, len(pts), step))
+
+    def score(T):  # (exact score on the subsample, share of it landing on the other state's dynamic voxels)
+        cost, covers = scoring.evaluate(T, sub, ctx.other, ctx.grid, s.support, s.costs)
+        return (float(cost.sum()) - s.costs.coverage_bonus * len(np.unique(covers[covers >= 0])),
+                float(np.mean(covers >= 0)))
+
+    scored = []
+    for R in ctx.rotations[1:]:
+        T = np.eye(4)
+        T[:3, :3] = R
+        deg = _degrees(T)
+        axis = joint_from_transform(T, np.zeros(3), 0.0).axis
+        band = (s.grid.dilation + 1) / np.sin(np.radians(min(deg, 90.0)))
+        reach = np.arange(0.0, sr.hinge_max_dist + band + 1e-9) * v  # [r] whole voxels up to the hinge bound
+        for p in edge_pivots(pts, axis, sr.edge_pivots, reach):
+            Tp = T.copy()
+            Tp[:3, 3] = p - R @ p
+            sc, cov = score(Tp)
+            if cov >= sr.edge_min_cover:
+                scored.append((sc, Tp))
+    scored.sort(key=lambda x: x[0])
+    out: list[np.ndarray] = []
+    for _, T in scored:
+        if all(registration.transform_distance(T, U, pts) > ctx.coarse.size for U in out):
+            out.append(T)
+            if len(out) >= n:
+                break
+    return out
 
 
 def _variants(ctx: SearchContext, m: Motion, score, pts: np.ndarray, raw: np.ndarray) -> list[Motion]:

@@ -54,6 +54,20 @@ class SearchSettings:
     """Distinct rotation hypotheses per component refined by ICP and scored."""
     translation_peaks: int = 4
     """Distinct pure-translation hypotheses per component (rotation = identity)."""
+    edge_turns: int = 2
+    """Turns about a line through the part's own outline (the hinge of a door is at its edge), from an
+    exact-score scan of every searched rotation about pivots at the outline's extreme points, added to the
+    candidates of every cluster (the best this many; 0 = none). The FFT's translation peaks per rotation can
+    all land a door flat on a neighbouring front along the same plane, with the hinge far from the door."""
+    edge_pivots: int = 8
+    """Directions (evenly spaced in the plane across the axis) whose extreme outline point is a pivot."""
+    edge_min_cover: float = 0.1
+    """An edge turn is proposed only when at least this share of the part lands on the other state's
+    dynamic surface: a part that left the cameras' sight lands nowhere seen under any motion, and a turn
+    through unobserved space would then compete with its slide on neutral costs alone."""
+    edge_sample: int = 300
+    """The edge scan scores about this many of the part's voxels (every k-th); its best turns are then
+    polished on all of them."""
     axis_slides: int = 2
     """Pure translations along the object's own axes, from an exhaustive 1-D scan of the exact score, added
     to the candidates of every cluster (the best this many over all axes; 0 = none)."""
