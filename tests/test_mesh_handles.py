@@ -159,3 +159,14 @@ def test_a_protrusion_whose_head_is_one_or_two_vertices_still_gets_a_frame(head)
     assert np.all(np.isfinite(f["position"])) and np.allclose(f["approach"], [0.0, 1.0, 0.0])
     assert abs(f["axis"][2]) > 0.99  # across the bar, which runs along x
     assert f["length"] > 0.08 and f["standoff"] > 0.01
+
+
+def test_a_protrusion_of_one_vertex_gets_a_frame():
+    """A protrusion fused into a single vertex has no in-face shape at all: the frame still comes out finite
+    (found on a retry's part whose protrusion search kept one vertex; it was an IndexError)."""
+    from gear.mesh.handle_faces import OuterFace
+    from gear.mesh.handles import protrusion_handle
+    face = OuterFace(normal=np.array([0.0, -1.0, 0.0]), level=0.0, points=np.zeros((3, 3)), size=1.0, area=0.1)
+    f = protrusion_handle(np.array([[0.02, -0.03, 0.1]]), face)
+    assert np.allclose(f["position"], [0.02, -0.03, 0.1]) and np.allclose(f["approach"], [0.0, 1.0, 0.0])
+    assert np.isclose(np.linalg.norm(f["axis"]), 1.0) and abs(f["axis"][1]) < 1e-9  # in the face

@@ -126,7 +126,7 @@ def protrusion_handle(v: np.ndarray, face: OuterFace, s: HandleSettings = Handle
     uv = top @ np.stack([u, w], 1)  # [T, 2]
     lo, hi = np.quantile(uv, [0.02, 0.98], axis=0)
     centre_uv = 0.5 * (lo + hi)
-    _, _, vt = np.linalg.svd(uv - uv.mean(0), full_matrices=False)
+    _, _, vt = np.linalg.svd(uv - uv.mean(0), full_matrices=True)  # [2, 2] even for one or two vertices
     major, minor = vt[0], vt[1]  # [2] in-face directions: along the bar, across it
     width, length = (float(np.subtract(*np.quantile((uv - centre_uv) @ d, [0.98, 0.02]))) for d in (minor, major))
     depth = face.level + standoff  # the fused top: the fusion rounds a thin bar down to about its middle
