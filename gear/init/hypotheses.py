@@ -196,10 +196,8 @@ def axis_slides(ctx: SearchContext, score, n: int) -> list[np.ndarray]:
 
 def edge_pivots(pts: np.ndarray, axis: np.ndarray, k: int, reach: np.ndarray) -> np.ndarray:
     """[m, 3] pivots for turns about ``axis`` [3]: the points of ``pts`` [n, 3] farthest out along ``k``
-    directions evenly spaced in the plane across the axis (the corners of the part's outline seen along
-    it), each also moved out along its direction by every distance in ``reach`` [r] (scene units): the
-    part's voxels near a hinge overlap themselves across the states and count as static, so the visible
-    part ends short of its hinge."""
+    directions across the axis (the outline's corners seen along it), each also moved out by every distance
+    in ``reach`` [r] (scene units): a part's voxels near its hinge count as static, so it ends short of it."""
     a = axis / np.linalg.norm(axis)
     e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1)
@@ -213,17 +211,14 @@ def edge_pivots(pts: np.ndarray, axis: np.ndarray, k: int, reach: np.ndarray) ->
 
 
 def edge_turns(ctx: SearchContext, search: ClusterPoints, n: int) -> list[np.ndarray]:
-    """The ``n`` best turns (distinct by a coarse voxel) among every searched rotation about a line through
-    the part's outline corners (``edge_pivots``), scored on a subsample of ``search``'s voxels. A hinge runs
-    along a part's edge; the FFT's translation peaks per rotation need not include the one that puts it
-    there (a door turned flat lands as well on any front along the same plane)."""
-    s, v = ctx.settings, ctx.grid.size
+    """The ``n`` best turns (distinct by a coarse voxel) of every searched rotation about lines through the
+    part's outline corners (``edge_pivots``), scored on a subsample of ``search``: a hinge is at a part's
+    edge, and the FFT's peaks can all land a door turned flat on other fronts in the same plane."""
+    s, v, pts = ctx.settings, ctx.grid.size, search.points
     sr = s.search
-    if n <= 0 or len(search.points) < 10:
+    if n <= 0 or len(pts) < 10:
         return []
-    pts = search.points
-    step = max(1, len(pts) // sr.edge_sample)
-    sub = search.take(np.arange(0, len(pts), step))
+    sub = search.take(np.arange(0, len(pts), max(1, len(pts) // sr.edge_sample)))
 
     def score(T):  # (exact score on the subsample, share of it landing on the other state's dynamic voxels)
         cost, covers = scoring.evaluate(T, sub, ctx.other, ctx.grid, s.support, s.costs)
@@ -234,9 +229,8 @@ def edge_turns(ctx: SearchContext, search: ClusterPoints, n: int) -> list[np.nda
     for R in ctx.rotations[1:]:
         T = np.eye(4)
         T[:3, :3] = R
-        deg = _degrees(T)
         axis = joint_from_transform(T, np.zeros(3), 0.0).axis
-        band = (s.grid.dilation + 1) / np.sin(np.radians(min(deg, 90.0)))
+        band = (s.grid.dilation + 1) / np.sin(np.radians(min(_degrees(T), 90.0)))
         reach = np.arange(0.0, sr.hinge_max_dist + band + 1e-9) * v  # [r] whole voxels up to the hinge bound
         for p in edge_pivots(pts, axis, sr.edge_pivots, reach):
             Tp = T.copy()
