@@ -56,9 +56,10 @@ class SearchSettings:
     """Distinct pure-translation hypotheses per component (rotation = identity)."""
     edge_turns: int = 2
     """Turns about a line through the part's own outline (the hinge of a door is at its edge), from an
-    exact-score scan of every searched rotation about pivots at the outline's extreme points, added to the
-    candidates of every cluster (the best this many; 0 = none). The FFT's translation peaks per rotation can
-    all land a door flat on a neighbouring front along the same plane, with the hinge far from the door."""
+    exact-score scan of every searched rotation about pivots at the outline's extreme points and out past
+    them to ``hinge_max_dist`` plus the static band near a hinge (gear.init.hypotheses.edge_turns), added to
+    the candidates of every cluster (the best this many; 0 = none). The FFT's translation peaks per rotation
+    can all land a door flat on a neighbouring front along the same plane, with the hinge far from the door."""
     edge_pivots: int = 8
     """Directions (evenly spaced in the plane across the axis) whose extreme outline point is a pivot."""
     edge_min_cover: float = 0.1
