@@ -70,19 +70,25 @@ def bench_render_cmd(
 
 
 _S = SuiteOptions()
+# options that `bench suite` and `bench init` share (the same objects, as VERBOSE / QUIET)
+SPLIT = typer.Option(_S.split, "--split", help="dev (tune on it) | test (report only).")
+N_OBJECTS = typer.Option(_S.n, "--n", help="Objects, spread evenly over the families.")
+FAMILIES = typer.Option(None, "--families", help="Families to draw from (repeatable; default all).")
+OBJECTS = typer.Option(None, "--objects", help="Score existing capture folders instead (repeatable).")
+SYNTH_ARG = typer.Option(None, "--synth-arg", help="Extra gear-twin synth flag, e.g. --synth-arg=--res=128.")
 
 
 @bench_app.command("suite")
 def bench_suite_cmd(
     out: str = typer.Option(..., "-o", "--out", help="Output folder (captures/, builds/, suite.md, suite.json)."),
-    split: str = typer.Option(_S.split, "--split", help="dev (tune on it) | test (report only)."),
-    n: int = typer.Option(_S.n, "--n", help="Objects, spread evenly over the families."),
-    families: Optional[List[str]] = typer.Option(None, "--families", help="Families to draw from (repeatable; default all)."),
-    objects: Optional[List[str]] = typer.Option(None, "--objects", help="Score existing capture folders instead (repeatable)."),
+    split: str = SPLIT,
+    n: int = N_OBJECTS,
+    families: Optional[List[str]] = FAMILIES,
+    objects: Optional[List[str]] = OBJECTS,
     noise: str = typer.Option(_S.noise, "--noise", help="Capture noise: none | realistic (robustness bounds)."),
     preset: str = typer.Option(_S.preset, "--preset", help="Build preset."),
     set_: Optional[List[str]] = typer.Option(None, "--set", help="Extra --set flag for every build (repeatable)."),
-    synth_arg: Optional[List[str]] = typer.Option(None, "--synth-arg", help="Extra gear-twin synth flag, e.g. --synth-arg=--res=128."),
+    synth_arg: Optional[List[str]] = SYNTH_ARG,
     jobs: int = typer.Option(_S.jobs, "-j", "--jobs", help="Objects built at once."),
     ray: Optional[str] = typer.Option(_S.ray, "--ray", help="Build as Ray tasks: local | auto | ADDRESS."),
     overwrite: bool = typer.Option(_S.overwrite, "--overwrite", help="Rebuild objects that already have a build."),
@@ -109,14 +115,14 @@ def bench_suite_cmd(
 @bench_app.command("init")
 def bench_init_cmd(
     out: str = typer.Option(..., "-o", "--out", help="Output folder (captures/, init.md, init.json)."),
-    split: str = typer.Option(_S.split, "--split", help="dev (tune on it) | test (report only)."),
-    n: int = typer.Option(_S.n, "--n", help="Objects, spread evenly over the families."),
-    families: Optional[List[str]] = typer.Option(None, "--families", help="Families to draw from (repeatable; default all)."),
-    objects: Optional[List[str]] = typer.Option(None, "--objects", help="Score existing capture folders instead (repeatable)."),
+    split: str = SPLIT,
+    n: int = N_OBJECTS,
+    families: Optional[List[str]] = FAMILIES,
+    objects: Optional[List[str]] = OBJECTS,
     noise: str = typer.Option(_S.noise, "--noise", help="Capture noise: none | realistic."),
     preset: str = typer.Option(_S.preset, "--preset", help="Preset whose [init] tables apply."),
     set_: Optional[List[str]] = typer.Option(None, "--set", help="init.FIELD=V override (repeatable)."),
-    synth_arg: Optional[List[str]] = typer.Option(None, "--synth-arg", help="Extra gear-twin synth flag, e.g. --synth-arg=--res=128."),
+    synth_arg: Optional[List[str]] = SYNTH_ARG,
     verbose: bool = VERBOSE,
     quiet: bool = QUIET,
 ):
