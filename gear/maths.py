@@ -24,6 +24,14 @@ def unit(v) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+def perpendicular_basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (u, d × u) spanning the plane across the unit direction ``d`` [3]; u is d × x̂ (or
+    d × ŷ where d is near x̂), so the pair depends on ``d`` alone."""
+    u = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    return u, np.cross(d, u)
+
+
 def skew(a) -> np.ndarray:
     """[3, 3] cross-product matrix of a [3] vector: ``skew(a) @ b == cross(a, b)``."""
     a = np.asarray(a, dtype=np.float64)

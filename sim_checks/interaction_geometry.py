@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 from scipy.spatial import ConvexHull
 
+from gear.maths import perpendicular_basis
 from sim_checks.report import Check, bound, flag
 from sim_checks.settings import GeometrySettings
 
@@ -103,9 +104,7 @@ def exterior_rays(center: np.ndarray, radius: float, dirs: np.ndarray, grid: int
     origins, vecs = [], []
     u = (np.arange(grid) + 0.5) / grid * 2.0 - 1.0  # [grid] cell centres in [-1, 1]
     for d in dirs:
-        a = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
-        a /= np.linalg.norm(a)
-        b = np.cross(d, a)
+        a, b = perpendicular_basis(d)
         uu, vv = np.meshgrid(u, u, indexing="ij")
         jit = (rng.random((2, grid, grid)) - 0.5) * (2.0 / grid)
         s, t = (uu + jit[0]).ravel(), (vv + jit[1]).ravel()  # [grid²]

@@ -20,7 +20,7 @@ import numpy as np
 
 from gear.em.icp import DepthCloud, correspondences, match_radius, matched_residuals
 from gear.em.settings import EMSettings
-from gear.maths import JointFit, joint_from_transform
+from gear.maths import JointFit, joint_from_transform, perpendicular_basis
 
 log = logging.getLogger(__name__)
 
@@ -168,9 +168,7 @@ def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: Join
     """Gauss-Newton point-to-plane ICP of the joint's free parameters with its axis fixed to ``d`` [3].
     Radii are relative to ``scale`` (``gear.em.icp.match_radius``)."""
     d = d / np.linalg.norm(d)
-    u = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
-    u /= np.linalg.norm(u)
-    basis = np.stack([u, np.cross(d, u)])  # [2, 3] perpendicular to the axis
+    basis = np.stack(perpendicular_basis(d))  # [2, 3] perpendicular to the axis
     x = np.array([est.amount] if est.type == "prismatic" else [est.amount, 0.0, 0.0])
     steps = np.array([1e-6 * scale] if est.type == "prismatic" else [1e-6, 1e-6 * scale, 1e-6 * scale])
     for rad in radii:

@@ -14,7 +14,7 @@ from gear.init import colour, planes, registration, scoring
 from gear.init.scoring import ClusterPoints, Hypothesis
 from gear.init.settings import CostSettings, InitSettings, SweepSettings
 from gear.init.voxels import VoxelGrid
-from gear.maths import joint_from_transform, joint_transform, rotation_about_line, rotation_angle
+from gear.maths import joint_from_transform, joint_transform, perpendicular_basis, rotation_about_line, rotation_angle
 
 
 @dataclass(frozen=True)
@@ -198,10 +198,7 @@ def edge_pivots(pts: np.ndarray, axis: np.ndarray, k: int, reach: np.ndarray) ->
     """[m, 3] pivots for turns about ``axis`` [3]: the points of ``pts`` [n, 3] farthest out along ``k``
     directions across the axis (the outline's corners seen along it), each also moved out by every distance
     in ``reach`` [r] (scene units): a part's voxels near its hinge count as static, so it ends short of it."""
-    a = axis / np.linalg.norm(axis)
-    e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(a, e1)
+    e1, e2 = perpendicular_basis(axis / np.linalg.norm(axis))
     q = np.stack([pts @ e1, pts @ e2], axis=1)  # [n, 2]
     ang = np.arange(k) * 2.0 * np.pi / k
     dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # [k, 2]
