@@ -129,7 +129,7 @@ def nearest_direction(axis: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray | 
     return dirs[k] * np.sign(cos[k]), ang
 
 
-def _on_axis(est: JointFit, d: np.ndarray, x: np.ndarray, basis: np.ndarray) -> JointFit:
+def on_axis(est: JointFit, d: np.ndarray, x: np.ndarray, basis: np.ndarray) -> JointFit:
     """The joint with axis ``d`` and parameters x: revolute (angle, pivot offsets along basis[0], basis[1]),
     prismatic (distance,)."""
     if est.type == "prismatic":
@@ -163,6 +163,33 @@ def fits_as_well(fit: dict, rmse_tol: float, min_common: float) -> bool:
     return same_points or dominates
 
 
+def plane_rows(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, motion, x: np.ndarray, steps: np.ndarray,
+               radius: float, keep: np.ndarray):
+    """(Jacobian [M, P], residuals [M], Huber weights [M]) of the point-to-plane residuals of ``src`` [N, 3]
+    (normals [N, 3], among ``keep`` [N]) moved by ``motion(x)`` [4, 4] onto ``cloud``: the Jacobian is
+    numeric in the parameters ``x`` [P] with ``steps`` [P]. None under 6 pairs."""
+    c = correspondences(src, src_n, cloud, motion(x), radius, 0.5, keep)
+    if c is None:
+        return None
+    p, nq, r, w, ok = c
+    J = np.empty((len(r), len(x)))
+    for j in range(len(x)):
+        xj = x.copy()
+        xj[j] += steps[j]
+        Tj = motion(xj)
+        J[:, j] = ((src[ok] @ Tj[:3, :3].T + Tj[:3, 3] - p) * nq).sum(-1) / steps[j]
+    return J, r, w
+
+
+def gauss_newton_step(rows: list) -> np.ndarray:
+    """The weighted Gauss-Newton step [P] of stacked ``plane_rows`` results (None entries skipped)."""
+    J = np.concatenate([r[0] for r in rows])
+    res = np.concatenate([r[1] for r in rows])
+    w = np.concatenate([r[2] for r in rows])
+    H = (J * w[:, None]).T @ J
+    return -np.linalg.lstsq(H, (J * w[:, None]).T @ res, rcond=None)[0]
+
+
 def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: JointFit, d: np.ndarray,
                 scale: float, radii: tuple[float, ...], iters: int = 15) -> JointFit:
     """Gauss-Newton point-to-plane ICP of the joint's free parameters with its axis fixed to ``d`` [3].
@@ -171,28 +198,23 @@ def fit_on_axis(src: np.ndarray, src_n: np.ndarray, cloud: DepthCloud, est: Join
     basis = np.stack(perpendicular_basis(d))  # [2, 3] perpendicular to the axis
     x = np.array([est.amount] if est.type == "prismatic" else [est.amount, 0.0, 0.0])
     steps = np.array([1e-6 * scale] if est.type == "prismatic" else [1e-6, 1e-6 * scale, 1e-6 * scale])
+
+    def motion(xv):
+        return on_axis(est, d, xv, basis).transform()
+
     for rad in radii:
         radius = match_radius(cloud, rad, scale)
-        T = _on_axis(est, d, x, basis).transform()
+        T = motion(x)
         keep = cloud.visible(src @ T[:3, :3].T + T[:3, 3], radius)
         for _ in range(iters):
-            T = _on_axis(est, d, x, basis).transform()
-            c = correspondences(src, src_n, cloud, T, radius, 0.5, keep)
-            if c is None:
+            rows = plane_rows(src, src_n, cloud, motion, x, steps, radius, keep)
+            if rows is None:
                 break
-            p, nq, r, w, ok = c
-            J = np.empty((len(r), len(x)))  # [M, P] numeric Jacobian of the residuals
-            for j in range(len(x)):
-                xj = x.copy()
-                xj[j] += steps[j]
-                Tj = _on_axis(est, d, xj, basis).transform()
-                J[:, j] = ((src[ok] @ Tj[:3, :3].T + Tj[:3, 3] - p) * nq).sum(-1) / steps[j]
-            H = (J * w[:, None]).T @ J
-            dx = -np.linalg.lstsq(H, (J * w[:, None]).T @ r, rcond=None)[0]
+            dx = gauss_newton_step([rows])
             x = x + dx
             if np.all(np.abs(dx) < 1e-9 * np.maximum(1.0, np.abs(x))):
                 break
-    return _on_axis(est, d, x, basis)
+    return on_axis(est, d, x, basis)
 
 
 def snap_joints(src: np.ndarray, src_n: np.ndarray, src_l: np.ndarray, transforms: np.ndarray, types: tuple,
