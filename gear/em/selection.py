@@ -21,10 +21,13 @@ runs ``PASSES`` on it, in this order, each recording its decision under its key:
 9. ``unseen_relabel`` (result.evidence): among two or more hinged parts, a surfel takes the part whose
    motion decisively puts it on the other state's observed surface, and one that no motion shows is
    re-read from the shown surfels around it along the surfel graph (gear.em.relabel);
-10. ``degraded``: a movable part left with under ``prune.min_surfels`` surfels is dropped (result.degraded).
+10. ``pivot`` (result.selection): each revolute joint's angle and pivot fitted again against both states'
+   depth, the axis fixed, on the parts as the relabels left them, kept where the held-out views agree (the
+   forward fits leave a door's pivot weakly held along its own plane; gear.em.pivot);
+11. ``degraded``: a movable part left with under ``prune.min_surfels`` surfels is dropped (result.degraded).
 
-Passes 1-5 and 9 need the other state's depth (3-4 also the canonical state's), 6 the other state's views, 8
-the free-space views; a pass that does not apply records nothing.
+Passes 1-5, 9 and 10 need the other state's depth (3-4 and 10 also the canonical state's), 6 the other state's
+views, 8 the free-space views; a pass that does not apply records nothing.
 """
 from __future__ import annotations
 
@@ -42,6 +45,7 @@ from gear.em.dualquat import dq_from_matrix
 from gear.em.icp import match_radius, matched_residuals
 from gear.em.merge import merge_alike
 from gear.em.mstep import project_motions
+from gear.em.pivot import refit_pivots
 from gear.em.relabel import free_space_relabel, unseen_relabel
 from gear.em.settings import EMSettings
 from gear.em.snap import snap_joints
@@ -293,6 +297,19 @@ def relabel_unseen(ctx: SelectionContext, state: EMState):
     return state.with_labels(labels, s.logit_init), rec
 
 
+def pivots_both_ways(ctx: SelectionContext, state: EMState):
+    """gear.em.pivot on the parts as the relabels left them: each revolute pivot fitted again against both
+    states' depth, kept where the held-out views agree. Record: gear.em.pivot.refit_pivots's."""
+    if not _snaps(ctx) or not ctx.s.pivot.enabled or "revolute" not in state.types:
+        return None
+    dtype, labels = state.dqs.dtype, state.labels
+    T, rec = refit_pivots(ctx.src[0], ctx.src[1], labels.numpy()[ctx.src[2]], state.transforms(), state.types,
+                          ctx.inp.cloud_other, ctx.inp.cloud_canonical, ctx.inp.scale, ctx.s,
+                          lambda T: ctx.heldout(labels, T, dtype))
+    dqs = project_motions(dq_from_matrix(torch.from_numpy(T)).to(dtype), state.types)
+    return EMState(state.logits, dqs, state.types, state.angles), rec
+
+
 def drop_small_parts(ctx: SelectionContext, state: EMState):
     """Movable parts with fewer than ``prune.min_surfels`` surfels are dropped (their surfels become
     static). Record: one degradation note per dropped part."""
@@ -327,6 +344,7 @@ PASSES: tuple[Pass, ...] = (
     Pass("em", "evidence", record_model),
     Pass("free_space_relabel", "evidence", relabel_free_space),
     Pass("unseen_relabel", "evidence", relabel_unseen),
+    Pass("pivot", "selection", pivots_both_ways),
     Pass("dropped_parts", "degraded", drop_small_parts),
 )
 """The selection passes, in the order they run."""

@@ -142,6 +142,21 @@ class AxisSnapSettings:
 
 
 @dataclass(frozen=True)
+class PivotSettings:
+    """Revolute pivots fitted again against both states' depth, on the final parts (gear.em.pivot)."""
+
+    enabled: bool = True
+    """Last of the selection passes, once the relabels have settled which points are each part's: every
+    revolute joint's angle and pivot (its axis fixed) are fitted again on the canonical points moved onto
+    the other state's depth and the other state's points where the part lands moved back onto the canonical
+    depth. The forward fits alone leave a door's pivot weakly held along its own plane."""
+    loss_tol: float = 0.0
+    """... and the new joint is kept when its held-out render loss is worse by at most this fraction. The
+    refit moves a pivot by millimetres and the held-out loss by about 1% or less either way; with a 1%
+    tolerance, refits that moved right pivots away were kept, so the views must not be worse."""
+
+
+@dataclass(frozen=True)
 class MergeSettings:
     """Two movable parts that touch and move alike are one part (gear.em.merge)."""
 
@@ -344,6 +359,8 @@ class EMSettings:
     """Selection pass: joint axes aligned with the static frame (``[em.axis_snap]``)."""
     merge: MergeSettings = field(default_factory=MergeSettings)
     """Parts that touch and move alike are merged, during the EM and after the axis snap (``[em.merge]``)."""
+    pivot: PivotSettings = field(default_factory=PivotSettings)
+    """Selection pass: revolute pivots fitted again against both states' depth (``[em.pivot]``)."""
     free_space: FreeSpaceSettings = field(default_factory=FreeSpaceSettings)
     """Selection pass: the free-space relabel (``[em.free_space]``)."""
     unseen: UnseenSettings = field(default_factory=UnseenSettings)
