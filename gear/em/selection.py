@@ -306,6 +306,8 @@ def pivots_both_ways(ctx: SelectionContext, state: EMState):
     T, rec = refit_pivots(ctx.src[0], ctx.src[1], labels.numpy()[ctx.src[2]], state.transforms(), state.types,
                           ctx.inp.cloud_other, ctx.inp.cloud_canonical, ctx.inp.scale, ctx.s,
                           lambda T: ctx.heldout(labels, T, dtype))
+    if not any(p["accepted"] for p in rec["parts"]):
+        return state, rec  # every refit given up: the motions exactly as they came
     dqs = project_motions(dq_from_matrix(torch.from_numpy(T)).to(dtype), state.types)
     return EMState(state.logits, dqs, state.types, state.angles), rec
 
