@@ -134,6 +134,29 @@ def depth_mae(d_obs: np.ndarray, d_sim: np.ndarray, a_sim: np.ndarray, thresh: f
     return (float(np.abs(d_sim[m] - d_obs[m]).mean()) if n else float("nan")), n
 
 
+def disagreement_region(a_obs: np.ndarray, d_obs: np.ndarray, a_sim: np.ndarray, d_sim: np.ndarray,
+                        depth_tol: float, open_px: int = 1, thresh: float = 0.5) -> float:
+    """The largest connected region where the render and the capture disagree, as a share of the union of
+    both foregrounds ([H, W] each; 0 when neither sees the object).
+
+    A pixel disagrees when one side sees the object and the other does not, or when both do, both have depth
+    and the depths differ by more than ``depth_tol`` (scene units). A morphological opening of radius
+    ``open_px`` first removes the one- and two-pixel seams along silhouettes and depth edges, which a
+    sub-pixel camera or mesh error leaves everywhere. Means over the whole view dilute a part that is in the
+    wrong place (a drawer left shut in the render while the capture shows it open); one connected region
+    does not."""
+    A, B = a_obs > thresh, a_sim > thresh
+    union = int((A | B).sum())
+    if union == 0:
+        return 0.0
+    both = A & B & (d_obs > 0) & (d_sim > 0)
+    wrong = ((A ^ B) | (both & (np.abs(d_sim - d_obs) > depth_tol))).astype(np.uint8)
+    if open_px > 0:
+        wrong = cv2.morphologyEx(wrong, cv2.MORPH_OPEN, np.ones((2 * open_px + 1,) * 2, np.uint8))
+    n, _, stats, _ = cv2.connectedComponentsWithStats(wrong, connectivity=8)
+    return float(stats[1:, cv2.CC_STAT_AREA].max()) / union if n > 1 else 0.0
+
+
 def error_map(a_obs: np.ndarray, a_sim: np.ndarray, d_obs: np.ndarray, d_sim: np.ndarray,
               depth_scale: float, thresh: float = 0.5) -> np.ndarray:
     """[H, W, 3] uint8 error visualisation: red = simulated only, blue = observed only, grey-to-yellow =

@@ -2,9 +2,11 @@
 (``sim_checks.render``, the code that synthesizes scenes) and compare with the captured foreground and
 depth, per view and per state; write side-by-side PNGs (observed | simulated | error map).
 
-Rows per state: 'iou' (mean silhouette IoU over views), 'depth' (mean over views of the mean |depth
-error| where both see the object, / diagonal) and 'depth-parts' (the worst part: depth error over the
-pixels the simulated part covers, / diagonal — a misplaced door shows here even when the static body
+Rows per state: 'iou' (mean silhouette IoU over views), 'region' (a quantile over views of the largest
+connected region where render and capture disagree, as a share of the foreground: a part the asset lacks,
+left shut while the capture shows it open, is one such region), 'depth' (mean over views of the mean
+|depth error| where both see the object, / diagonal) and 'depth-parts' (the worst part: depth error over
+the pixels the simulated part covers, / diagonal — a misplaced door shows here even when the static body
 dominates the image). Part pixels come from the simulated render only; the capture's ground truth is
 never read.
 """
@@ -20,7 +22,8 @@ from PIL import Image
 from gear.io.loader import load_scene
 from gear.io.types import Camera
 from sim_checks.asset import AssetFiles
-from sim_checks.compare import depth_edges, depth_mae, error_map, side_by_side, silhouette_iou
+from sim_checks.compare import (depth_edges, depth_mae, disagreement_region, error_map, side_by_side,
+                                silhouette_iou)
 from sim_checks.kinematics import Setup
 from sim_checks.render import RenderJob, render_jobs
 from sim_checks.report import Check, bound, flag
@@ -69,10 +72,14 @@ def in_asset_frame(cam: Camera, W: np.ndarray, scale: float) -> Camera:
     return Camera(c.width, c.height, c.fx, c.fy, c.cx, c.cy, W @ c.c2w)
 
 
-def compare_view(obs, sim, parts: tuple[str, ...], focal: float, edge_px: int = 0, edge_slope: float = np.inf) -> dict:
-    """Per-view numbers: iou, depth MAE (scene units, off depth edges), per-part depth MAE and pixel counts."""
+def compare_view(obs, sim, parts: tuple[str, ...], focal: float, edge_px: int = 0, edge_slope: float = np.inf,
+                 region_tol: float = np.inf, region_open_px: int = 1) -> dict:
+    """Per-view numbers: iou, depth MAE (scene units, off depth edges), per-part depth MAE and pixel counts,
+    and the largest disagreeing region's share (``disagreement_region`` at depth tolerance ``region_tol``,
+    scene units)."""
     rgb, alpha, depth = obs
     iou = silhouette_iou(alpha, sim.alpha)
+    region = disagreement_region(alpha, depth, sim.alpha, sim.depth, region_tol, region_open_px)
     skip = depth_edges(sim.depth, sim.alpha, edge_px, edge_slope, focal)
     mae, n = depth_mae(depth, sim.depth, sim.alpha, skip=skip)
     per_part = {}
@@ -80,7 +87,7 @@ def compare_view(obs, sim, parts: tuple[str, ...], focal: float, edge_px: int = 
         m = (sim.part_ids == k) & (depth > 0) & ~skip
         if m.sum() >= MIN_PART_PIXELS:
             per_part[name] = float(np.abs(sim.depth[m] - depth[m]).mean())
-    return {"iou": iou, "depth_mae": mae, "depth_pixels": n, "part_depth_mae": per_part}
+    return {"iou": iou, "depth_mae": mae, "depth_pixels": n, "part_depth_mae": per_part, "region": region}
 
 
 def _state_rows(state: str, views: list[dict], names: list[str], diag: float, settings: ObservedSettings) -> list[Check]:
@@ -89,6 +96,12 @@ def _state_rows(state: str, views: list[dict], names: list[str], diag: float, se
     w = int(np.argmin(ious))
     rows = [bound("observed", f"{state}/iou", float(ious.mean()), settings.iou_min, ">=", "IoU",
                   f"{len(views)} views; worst {names[w]}: {ious[w]:.4f}")]
+    regions = np.array([v["region"] for v in views], float)
+    wr = int(np.argmax(regions))
+    rows.append(bound("observed", f"{state}/region", float(np.quantile(regions, settings.region_quantile)),
+                      settings.region_max, unit="share",
+                      detail=f"largest disagreeing region, {settings.region_quantile:g} quantile over {len(views)} "
+                             f"views; worst {names[wr]}: {regions[wr]:.4f}"))
     ok = np.isfinite(maes)
     if not ok.any() and not any(v["depth_pixels"] for v in views) and not any(v["part_depth_mae"] for v in views):
         log.warning("%s: the capture has no depth where the asset renders; depth not compared", state)
@@ -162,7 +175,9 @@ def compare_state(state: str, picked, sims, setup: Setup, settings: ObservedSett
         obs = resize_obs(rgb[i], alpha[i], depth[i], cam.width, cam.height)
         obs_all.append(obs)
         views.append({"view": names[i], **compare_view(obs, sim, setup.parts, 0.5 * (cam.fx + cam.fy),
-                                                       settings.depth_edge_px, settings.depth_edge_slope)})
+                                                       settings.depth_edge_px, settings.depth_edge_slope,
+                                                       settings.region_depth_tol * setup.diagonal,
+                                                       settings.region_open_px)})
     rows = _state_rows(state, views, names, max(setup.diagonal, 1e-12), settings)
     imgs = write_images(out_dir, state, views, obs_all, sims, setup.diagonal, settings.images_per_state)
     return rows, views, imgs

@@ -39,6 +39,20 @@ class ObservedSettings:
     depth_edge_slope: float = 4.0
     """A depth discontinuity is a depth range inside that window above this many times the window's width at
     that depth (surfaces steeper than atan(4) = 76 deg to the image plane count as edges)."""
+    region_max: float = 0.03
+    """Largest disagreeing region allowed per state: in each view, the largest connected region where the
+    render and the capture disagree (silhouette, or depth beyond ``region_depth_tol``), as a share of both
+    foregrounds' union; the state's value is the ``region_quantile`` of that share over its views. A part
+    the asset lacks (left shut with the body while the capture shows it open) or a part in the wrong place
+    is one such region, however small its share of the whole view's mean depth error."""
+    region_depth_tol: float = 0.02
+    """A pixel both see disagrees when the depths differ by more than this (rel)."""
+    region_open_px: int = 1
+    """Radius (pixels) of the opening that removes thin seams from the disagreement mask before regions are
+    counted (silhouette borders and depth edges never line up to the pixel)."""
+    region_quantile: float = 0.75
+    """Quantile over views of the per-view largest region: a part is seen from some views only, and one odd
+    view alone does not fail a state."""
     views: str = "all"
     """Observed views to compare: 'train', 'test' or 'all'."""
     max_views: int = 0

@@ -236,6 +236,39 @@ def test_pivot_shifted_5pct_fails(cabinet, tmp_path):
     assert {"end/iou", "end/depth-parts"} <= failed and "start/iou" not in failed
 
 
+def _merged_into_base(obj, child: int):
+    """``obj`` with part ``child`` welded to the base at its 'start' pose: the model a reconstruction gives
+    when it misses that part (one joint fewer, the part's surface part of the static body)."""
+    import trimesh
+
+    m = obj.parts[child].mesh.copy()
+    m.apply_transform(obj.part_transforms("start")[child])
+    base = dataclasses.replace(obj.parts[0], mesh=trimesh.util.concatenate([obj.parts[0].mesh, m]))
+    keep = [i for i in range(len(obj.parts)) if i != child]
+    new = {old: k for k, old in enumerate(keep)}
+    joints = tuple(dataclasses.replace(j, parent=new[j.parent], child=new[j.child]) for j in obj.joints
+                   if j.child != child)
+    return dataclasses.replace(obj, parts=(base,) + tuple(obj.parts[i] for i in keep[1:]), joints=joints)
+
+
+def test_a_missing_drawer_fails_the_region_row(tmp_path):
+    """Four drawers and two doors, one drawer (out 11% of the diagonal in 'end') left in the base: the mean
+    depth rows barely move (the drawer is a small share of every view), the largest disagreeing region
+    does."""
+    from benchgen.procedural import make
+
+    obj = make("storage_multi")
+    obs = synth_capture("storage_multi", tmp_path)
+    full = validate(export_gt(obj, str(tmp_path / "full")), obs, FAST)
+    assert full.passed, full.summary()
+    assert full.get("start/region").value <= 0.005 and full.get("end/region").value <= 0.005
+    child = next(j.child for j in obj.joints if j.name == "drawer_1_slide")
+    short = validate(export_gt(_merged_into_base(obj, child), str(tmp_path / "short")), obs, FAST)
+    failed = _failed(short)
+    assert "end/region" in failed and "start/region" not in failed, short.summary()
+    assert short.get("end/region").value > 10 * full.get("end/region").value
+
+
 def test_missing_mesh_fails(cabinet, tmp_path):
     _, obs, asset, _ = cabinet
     bad = _edit(asset, str(tmp_path / "m"))

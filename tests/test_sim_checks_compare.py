@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from gear.maths import joint_transform as screw
-from sim_checks.compare import RefJoint, chain_motions, depth_mae, inv, motion_error, pose, silhouette_iou
+from sim_checks.compare import (RefJoint, chain_motions, depth_mae, disagreement_region, inv, motion_error, pose,
+                                silhouette_iou)
 from sim_checks.report import CheckReport, bound, flag, save_report
 
 
@@ -63,6 +64,28 @@ def test_silhouette_iou_and_depth_error():
     mae, n = depth_mae(d_obs, d_sim, b)
     assert n == 30 and mae == pytest.approx(0.5)
     assert np.isnan(depth_mae(d_obs, np.zeros_like(d_sim), np.zeros_like(b))[0])
+
+
+def test_disagreement_region_is_the_largest_connected_wrong_region():
+    a = np.zeros((40, 40))
+    a[5:35, 5:35] = 1  # both see a 30 x 30 square: union 900 px
+    d_obs = np.where(a > 0, 2.0, 0.0)
+    d_sim = d_obs.copy()
+    assert disagreement_region(a, d_obs, a, d_sim, 0.05) == 0.0
+    d_sim[10:20, 10:20] = 2.5  # a 10 x 10 patch 0.5 deeper
+    d_sim[25:29, 25:29] = 2.5  # and a smaller one apart from it
+    assert disagreement_region(a, d_obs, a, d_sim, 0.05) == pytest.approx(100 / 900)
+    assert disagreement_region(a, d_obs, a, d_sim, 0.6) == 0.0  # within the tolerance
+    seam = a.copy()
+    seam[5:35, 34] = 0  # the render's silhouette one column short, and a one-pixel depth seam
+    d_seam = np.where(seam > 0, 2.0, 0.0)
+    d_seam[5:35, 20] = 3.0
+    assert disagreement_region(a, d_obs, seam, d_seam, 0.05) == 0.0  # the opening removes thin seams
+    assert disagreement_region(a, d_obs, seam, d_seam, 0.05, open_px=0) == pytest.approx(30 / 900)
+    grown = np.zeros((40, 40))
+    grown[5:35, 5:40] = 1  # the render sticks out 5 columns (a drawer the capture has shut)
+    assert disagreement_region(a, d_obs, grown, np.where(grown > 0, 2.0, 0.0), 0.05) == pytest.approx(150 / 1050)
+    assert disagreement_region(np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4)), 0.1) == 0.0
 
 
 def test_resize_obs_averages_measured_depth_only():
