@@ -111,14 +111,23 @@ def posed(model, q: dict[str, float], links) -> dict[str, np.ndarray]:
 
 
 def geom_boxes(model, data) -> dict[str, np.ndarray]:
-    """Body name -> [2, 3] world AABB of its (non-plane) geoms in the current configuration ('' = world)."""
+    """Body name -> [2, 3] world AABB of its (non-plane) geoms in the current configuration ('' = world).
+
+    A mesh geom's box is that of its vertices. MuJoCo stores a mesh in its principal inertia frame, and the
+    corners of the box in that frame, turned into the world, enclose a larger box wherever the principal
+    axes are not the world's: on reconstructed meshes that made the diagonal (the unit of every relative
+    threshold) up to twice the object's."""
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)  # [8, 3]
     boxes: dict[str, list] = {}
     for g in range(model.ngeom):
         if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
             continue
-        c, h = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
-        local = c + signs * h  # [8, 3]
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            m = model.geom_dataid[g]
+            local = model.mesh_vert[model.mesh_vertadr[m]:model.mesh_vertadr[m] + model.mesh_vertnum[m]]  # [V, 3]
+        else:
+            c, h = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+            local = c + signs * h  # [8, 3]
         world = local @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
         b = model.geom_bodyid[g]
         boxes.setdefault(model.body(b).name if b > 0 else "", []).append(world)

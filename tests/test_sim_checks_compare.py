@@ -148,3 +148,26 @@ def test_screw_pitch_is_the_slide_along_the_rotation_axis():
     M[:3, 3] += [0, 0, 0.02]
     assert screw_pitch(M) == pytest.approx(0.02, abs=1e-12)
     assert screw_pitch(screw("prismatic", np.array([1.0, 0, 0]), np.zeros(3), 0.5)) == 0.0
+
+
+def test_geom_boxes_of_a_mesh_are_its_vertices_box():
+    """An L of two bars: MuJoCo keeps the mesh in its principal frame, turned ~20 deg off the world's, and
+    the corners of the box in that frame enclose far more than the L. The body's box must be the vertices'."""
+    import mujoco
+
+    from sim_checks.mujoco import geom_boxes
+
+    bar_x = np.array([[x, y, z] for x in (0, 1.0) for y in (0, 0.1) for z in (0, 0.1)])
+    bar_y = np.array([[x, y, z] for x in (0, 0.1) for y in (0.1, 0.5) for z in (0, 0.1)])
+    verts = np.concatenate([bar_x, bar_y])
+    xml = f"""<mujoco><asset><mesh name="l" vertex="{' '.join(map(str, verts.ravel()))}"/></asset>
+      <worldbody><body name="b" pos="0.3 -0.2 0.5"><geom type="mesh" mesh="l"/></body></worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    box = geom_boxes(model, data)["b"]
+    assert np.allclose(box, [verts.min(0) + [0.3, -0.2, 0.5], verts.max(0) + [0.3, -0.2, 0.5]], atol=1e-6)
+    c, h = model.geom_aabb[0, :3], model.geom_aabb[0, 3:]  # the principal-frame box the old code turned
+    corners = (c + np.array([[a, b, d] for a in (-1, 1) for b in (-1, 1) for d in (-1, 1)]) * h) \
+        @ data.geom_xmat[0].reshape(3, 3).T + data.geom_xpos[0]
+    assert np.linalg.norm(np.ptp(corners, 0)) > 1.05 * np.linalg.norm(np.ptp(box, 0))
