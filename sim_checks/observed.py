@@ -6,8 +6,10 @@ Rows per state: 'iou' (mean silhouette IoU over views), 'region' (a quantile ove
 connected region where render and capture disagree, as a share of the foreground: a part the asset lacks,
 left shut while the capture shows it open, is one such region), 'depth' (mean over views of the mean
 |depth error| where both see the object, / diagonal) and 'depth-parts' (the worst part: depth error over
-the pixels the simulated part covers, / diagonal — a misplaced door shows here even when the static body
-dominates the image). Part pixels come from the simulated render only; the capture's ground truth is
+the pixels the simulated part covers, median over the views that see it, / diagonal — a misplaced door
+shows here even when the static body dominates the image; the median, because a view that sees a few
+pixels of a part through a gap or along its edge can put its mean for that view at a tenth of the
+diagonal on a part that every other view finds in place). Part pixels come from the simulated render only; the capture's ground truth is
 never read.
 """
 from __future__ import annotations
@@ -116,10 +118,11 @@ def _state_rows(state: str, views: list[dict], names: list[str], diag: float, se
         for p, e in v["part_depth_mae"].items():
             part_vals.setdefault(p, []).append(e)
     if part_vals:
-        means = {p: float(np.mean(e)) for p, e in part_vals.items()}
-        worst = max(means, key=means.get)
-        rows.append(bound("observed", f"{state}/depth-parts", means[worst] / diag, settings.depth_tol, unit="rel",
-                          detail=f"worst part {worst}: {means[worst]:.4g} scene units over {len(part_vals[worst])} views"))
+        meds = {p: float(np.median(e)) for p, e in part_vals.items()}
+        worst = max(meds, key=meds.get)
+        rows.append(bound("observed", f"{state}/depth-parts", meds[worst] / diag, settings.part_depth_tol, unit="rel",
+                          detail=f"worst part {worst}: median {meds[worst]:.4g} scene units over "
+                                 f"{len(part_vals[worst])} views (largest {max(part_vals[worst]):.4g})"))
     return rows
 
 

@@ -32,7 +32,12 @@ class ObservedSettings:
     iou_min: float = 0.95
     """Smallest mean silhouette IoU (simulated vs observed foreground) per state."""
     depth_tol: float = 0.01
-    """Largest mean |simulated - observed depth| per state, over pixels both see (rel); also per part."""
+    """Largest mean |simulated - observed depth| per state, over pixels both see (rel)."""
+    part_depth_tol: float = 0.02
+    """Largest per-part depth error (rel): per view, the mean |simulated - observed depth| over the pixels the
+    simulated part covers; per state, the median of that over the views that see the part, for its worst
+    part. The same 2% of the diagonal at which ``region_depth_tol`` calls a pixel wrong: a part in the wrong
+    place is off by several times that (BENCHMARKS.md has the values right and wrong builds gave)."""
     depth_edge_px: int = 1
     """Depth errors skip pixels within this many pixels of a simulated depth discontinuity or of the
     simulated silhouette's border, where a sub-pixel camera error makes the difference meaningless (0 = none)."""

@@ -15,7 +15,7 @@ from sim_checks import CheckSettings, validate
 from sim_checks.settings import KinematicsSettings, ObservedSettings, PhysicsSettings
 
 TIGHT = CheckSettings(kinematics=KinematicsSettings(rot_tol_deg=0.01, trans_tol=1e-4),
-                      observed=ObservedSettings(iou_min=0.98, depth_tol=0.005, images_per_state=2))
+                      observed=ObservedSettings(iou_min=0.98, depth_tol=0.005, part_depth_tol=0.005, images_per_state=2))
 """The issue's bounds for GT-exported assets: 0.01 deg / 1e-4 of the diagonal, IoU 0.98, depth 0.5 %."""
 FAST = dataclasses.replace(TIGHT, physics=PhysicsSettings(sim_seconds=2.0))
 """For the broken-asset tests (the physics runs are not what they test)."""
