@@ -2,15 +2,17 @@
 (``sim_checks.render``, the code that synthesizes scenes) and compare with the captured foreground and
 depth, per view and per state; write side-by-side PNGs (observed | simulated | error map).
 
-Rows per state: 'iou' (mean silhouette IoU over views), 'region' (a quantile over views of the largest
-connected region where render and capture disagree, as a share of the foreground: a part the asset lacks,
-left shut while the capture shows it open, is one such region), 'depth' (mean over views of the mean
-|depth error| where both see the object, / diagonal) and 'depth-parts' (the worst part: depth error over
-the pixels the simulated part covers, median over the views that see it, / diagonal — a misplaced door
-shows here even when the static body dominates the image; the median, because a view that sees a few
-pixels of a part through a gap or along its edge can put its mean for that view at a tenth of the
-diagonal on a part that every other view finds in place). Part pixels come from the simulated render only; the capture's ground truth is
-never read.
+Rows per state:
+- 'iou': mean silhouette IoU over views;
+- 'region': a quantile over views of the largest connected region where render and capture disagree, as a
+  share of the foreground (a part the asset lacks, left shut while the capture shows it open, is one such
+  region);
+- 'depth': mean over views of the mean |depth error| where both see the object, / diagonal;
+- 'depth-parts': the worst part's depth error over the pixels the simulated part covers, median over the
+  views that see it, / diagonal. A misplaced door shows here even when the static body dominates the image.
+  The median, because a view that sees a few pixels of a part through a gap or along its edge can put its
+  mean for that view at a tenth of the diagonal on a part that every other view finds in place.
+Part pixels come from the simulated render only; the capture's ground truth is never read.
 """
 from __future__ import annotations
 
